@@ -32,18 +32,25 @@ def _check(obj: Any, name: str, low: float, high: float = math.inf, *, open_low:
     if bad_low or value > high:
         lo = "(" if open_low else "["
         hi = "]" if math.isfinite(high) else ")"
-        raise ValueError(f"{cls}.{name} = {value!r} is outside the allowed range {lo}{low}, {high}{hi}")
+        raise ValueError(
+            f"{cls}.{name} = {value!r} is outside the allowed range {lo}{low}, {high}{hi}"
+        )
 
 
 def _check_point(obj: Any, name: str) -> None:
     value = getattr(obj, name)
     if len(value) != 2 or not all(math.isfinite(v) for v in value):
-        raise ValueError(f"{type(obj).__name__}.{name} = {value!r} must be two finite numbers (x, z)")
+        raise ValueError(
+            f"{type(obj).__name__}.{name} = {value!r} must be two finite numbers (x, z)"
+        )
 
 
 @dataclass(frozen=True)
 class Geometry:
-    """Attachment points in design position, (x, z) relative to the chassis centre C [m]. [S] Table I."""
+    """Attachment points in design position, (x, z) relative to the chassis centre C [m].
+
+    [S] Table I.
+    """
 
     knuckle_centre: tuple[float, float] = (0.050, -0.275)  # K [S]
     wheel_centre: tuple[float, float] = (0.000, -0.300)  # R [S]
@@ -194,7 +201,8 @@ class DamperTopMount:
 class TireData:
     """TMeasy longitudinal data at F_z,nom | 2 F_z,nom, and the vertical tire, MODEL.md §3-4.
 
-    Base set: Project Chrono BMW E90 front TMeasy tire [V]. Each tuple is (at F_z,nom, at 2 F_z,nom).
+    Base set: Project Chrono BMW E90 front TMeasy tire [V].
+    Each tuple is (at F_z,nom, at 2 F_z,nom).
     """
 
     unloaded_radius: float = 0.315  # r_0 [m] [J]
@@ -226,7 +234,8 @@ class TireData:
             f_m, f_s = self.peak_force[i], self.sliding_force[i]
             if s_m >= s_s:
                 raise ValueError(
-                    f"TireData.peak_slip[{i}] = {s_m} must be smaller than sliding_slip[{i}] = {s_s} "
+                    f"TireData.peak_slip[{i}] = {s_m} must be smaller than "
+                    f"sliding_slip[{i}] = {s_s} "
                     f"(s_M < s_S at {load})"
                 )
             if f_s > f_m:
@@ -238,7 +247,10 @@ class TireData:
 
 @dataclass(frozen=True)
 class Brake:
-    """Enhanced dry-friction brake T_B = T_B^st - d_N ω, |T_B| <= T_B^mx (eqs. 43-45), MODEL.md §5."""
+    """Enhanced dry-friction brake T_B = T_B^st - d_N ω, |T_B| <= T_B^mx (eqs. 43-45).
+
+    MODEL.md §5.
+    """
 
     viscous_coefficient: float = 300.0  # d_N [Nm s] [J]
 
@@ -254,7 +266,9 @@ def surface_friction(surface: str | float) -> float:
     """μ_n of a surface name (``dry``, ``wet``, ``snow``, ``ice``) or a number in (0, 1.5]."""
     if isinstance(surface, str):
         if surface not in SURFACES:
-            raise ValueError(f"unknown surface {surface!r}; allowed: {sorted(SURFACES)} or a number")
+            raise ValueError(
+                f"unknown surface {surface!r}; allowed: {sorted(SURFACES)} or a number"
+            )
         return SURFACES[surface]
     try:
         mu = float(surface)
@@ -263,7 +277,9 @@ def surface_friction(surface: str | float) -> float:
             f"surface {surface!r} is neither a name ({sorted(SURFACES)}) nor a number"
         ) from None
     if not (math.isfinite(mu) and 0.0 < mu <= 1.5):
-        raise ValueError(f"surface friction μ_n = {surface!r} is outside the allowed range (0, 1.5]")
+        raise ValueError(
+            f"surface friction μ_n = {surface!r} is outside the allowed range (0, 1.5]"
+        )
     return mu
 
 
@@ -303,7 +319,14 @@ class QuarterCarParameters:
 
     def to_array(self) -> np.ndarray:
         """Pack into the float64 vector read by the kernels (slots in :mod:`layout`)."""
-        g, m, b, sp, d, t = self.geometry, self.masses, self.bush, self.spring, self.damper, self.tire
+        g, m, b, sp, d, t = (
+            self.geometry,
+            self.masses,
+            self.bush,
+            self.spring,
+            self.damper,
+            self.tire,
+        )
         p = np.full(L.N_PARAMS, np.nan)
         p[L.P_CB_X], p[L.P_CB_Z] = g.bush
         p[L.P_BK_X], p[L.P_BK_Z] = g.relative_to_bush(g.knuckle_centre)

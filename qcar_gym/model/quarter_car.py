@@ -1,0 +1,395 @@
+"""The enhanced quarter car assembled: generalized forces, their Jacobians, the continuous model.
+
+This module is the single place where the force elements meet the kinematics:
+
+* :func:`generalized_forces` evaluates q = q_i + q_a (eqs. 18-46) without the brake, and the
+  Jacobians ∂q_a/∂y, ∂q_a/∂z of eqs. 67-70 from each element's dF/du;
+* :func:`rhs` is the continuous-time model ẋ = f(x) for reference solvers, with the brake's
+  exact sticking torque (MODEL.md §5);
+* :func:`output_signals` derives the named signals (tire forces, slip, ...) from a state;
+* :func:`static_equilibrium` finds the numerical rest position (MODEL.md §2).
+
+State x = [y, z, s] as in :mod:`qcar_gym.model.layout`; the brake enters through the direction
+b = ∂ω/∂z = e_βW - e_βK (eq. 45), handled by :func:`brake_direction_response` and the integrators.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from qcar_gym.model import layout as L
+from qcar_gym.model.brake import brake_torque, static_brake_torque
+from qcar_gym.model.kinematics import knuckle_point, mass_matrix
+from qcar_gym.model.linalg import solve_in_place
+from qcar_gym.model.road import road_height
+from qcar_gym.model.suspension import (
+    bush_forces,
+    damper_extension,
+    damper_state_rate,
+    spring_element,
+    top_mount_tension,
+)
+from qcar_gym.model.tire import (
+    braking_slip,
+    dynamic_radius,
+    longitudinal_force,
+    peak_braking_slip,
+    rolling_resistance_torque,
+    vertical_force,
+)
+
+#: Plausibility bounds: a state outside them has diverged, whatever the method (a bush cannot
+#: stretch 0.2 m, the knuckle cannot turn 1.5 rad).
+_MAX_BUSH_DISPLACEMENT = 0.2  # [m]
+_MAX_KNUCKLE_ANGLE = 1.5  # [rad]
+_MAX_SPEED = 1.0e3  # [m/s] and [rad/s]
+
+
+@njit(cache=True)
+def surface_mu(params: np.ndarray, x_road: float) -> float:
+    """Road friction μ_n at the road position ``x_road`` [m] (a μ-jump at P_MU_JUMP_X, §4)."""
+    if x_road >= params[L.P_MU_JUMP_X]:
+        return params[L.P_MU_AFTER_JUMP]
+    return params[L.P_MU]
+
+
+@njit(cache=True)
+def _add_outer(mat: np.ndarray, a: np.ndarray, b: np.ndarray, scale: float) -> None:
+    for i in range(a.shape[0]):
+        if a[i] != 0.0:
+            for j in range(b.shape[0]):
+                mat[i, j] += scale * a[i] * b[j]
+
+
+@njit(cache=True)
+def _add_element(q, jac_y, gradient, idx, force, stiffness):
+    """Add an element acting along u with ∂u/∂y = gradient on the entries ``idx`` (eqs. 21, 70)."""
+    for a in range(3):
+        q[idx[a]] += gradient[a] * force
+        for b in range(3):
+            jac_y[idx[a], idx[b]] += gradient[a] * gradient[b] * stiffness
+
+
+@njit(cache=True)
+def generalized_forces(
+    params: np.ndarray,
+    road: np.ndarray,
+    x: np.ndarray,
+    drive_torque: float,
+    q: np.ndarray,
+    jac_y: np.ndarray,
+    jac_z: np.ndarray,
+    with_jacobians: bool,
+):
+    """Generalized forces q(y, z, s) [N, Nm] of everything but the brake, and ∂q_a/∂y, ∂q_a/∂z.
+
+    Fills ``q`` (6) and, if ``with_jacobians``, ``jac_y`` and ``jac_z`` (6×6). Returns the tire
+    quantities ``(fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu)``.
+    """
+    y = x[: L.N_COORDINATES]
+    z = x[L.X_SPEED : L.X_SPEED + L.N_COORDINATES]
+    s = x[L.X_DAMPER]
+    g = params[L.P_GRAVITY]
+    m_c = params[L.P_CHASSIS_MASS]
+    m_k = params[L.P_KNUCKLE_MASS]
+    m_w = params[L.P_WHEEL_MASS]
+    beta_rate = z[L.X_KNUCKLE_ANGLE]
+    q[:] = 0.0
+    jac_y[:, :] = 0.0
+    jac_z[:, :] = 0.0
+
+    # weight and inertia forces q_i (eqs. 19-20): centrifugal m β̇² A r_B· and gravity
+    q[L.X_CHASSIS_Z] -= m_c * g
+    kx, kz, dkx, dkz = knuckle_point(params, y, params[L.P_BK_X], params[L.P_BK_Z])
+    rx, rz, drx, drz = knuckle_point(params, y, params[L.P_BR_X], params[L.P_BR_Z])
+    for mass, px, pz, dpx, dpz in ((m_k, kx, kz, dkx, dkz), (m_w, rx, rz, drx, drz)):
+        fix = mass * beta_rate * beta_rate * (px - params[L.P_CB_X] - y[L.X_BUSH_X])
+        fiz = mass * beta_rate * beta_rate * (pz - params[L.P_CB_Z] - y[L.X_BUSH_Z]) - mass * g
+        q[L.X_CHASSIS_X] += fix
+        q[L.X_CHASSIS_Z] += fiz
+        q[L.X_BUSH_X] += fix
+        q[L.X_BUSH_Z] += fiz
+        q[L.X_KNUCKLE_ANGLE] += dpx * fix + dpz * fiz
+
+    # bush (eqs. 22-23)
+    fbx, fbz, kbx, kbz = bush_forces(
+        params, y[L.X_BUSH_X], y[L.X_BUSH_Z], z[L.X_BUSH_X], z[L.X_BUSH_Z]
+    )
+    q[L.X_BUSH_X] += fbx
+    q[L.X_BUSH_Z] += fbz
+    jac_y[L.X_BUSH_X, L.X_BUSH_X] += kbx
+    jac_y[L.X_BUSH_Z, L.X_BUSH_Z] += kbz
+    jac_z[L.X_BUSH_X, L.X_BUSH_X] -= params[L.P_BUSH_DAMPING_X]
+    jac_z[L.X_BUSH_Z, L.X_BUSH_Z] -= params[L.P_BUSH_DAMPING_Z]
+
+    axle = (L.X_BUSH_X, L.X_BUSH_Z, L.X_KNUCKLE_ANGLE)
+    # coil spring with stops (eqs. 24-32)
+    _, fs, ks, g1, g2, g3 = spring_element(params, y)
+    _add_element(q, jac_y, (g1, g2, g3), axle, fs, ks)
+    # damper top mount (eqs. 33-35): transmits the top-mount tension, which shortens the element
+    u_d, g1, g2, g3 = damper_extension(params, y)
+    tension, kt = top_mount_tension(params, u_d - s)
+    _add_element(q, jac_y, (g1, g2, g3), axle, -tension, -kt)
+
+    # tire (eqs. 36-40): forces at the wheel centre R, torque T_T = -r_S F_x on the wheel
+    jr_x = np.zeros(L.N_COORDINATES)
+    jr_z = np.zeros(L.N_COORDINATES)
+    jr_x[L.X_CHASSIS_X] = 1.0
+    jr_x[L.X_BUSH_X] = 1.0
+    jr_x[L.X_KNUCKLE_ANGLE] = drx
+    jr_z[L.X_CHASSIS_Z] = 1.0
+    jr_z[L.X_BUSH_Z] = 1.0
+    jr_z[L.X_KNUCKLE_ANGLE] = drz
+    x_road = y[L.X_CHASSIS_X] + rx
+    z_wheel = params[L.P_CHASSIS_HEIGHT] + y[L.X_CHASSIS_Z] + rz
+    vx = 0.0
+    vz = 0.0
+    for i in range(L.N_COORDINATES):
+        vx += jr_x[i] * z[i]
+        vz += jr_z[i] * z[i]
+    road_z, road_slope = road_height(road, x_road)
+    deflection = params[L.P_TIRE_RADIUS] - (z_wheel - road_z)
+    deflection_rate = -vz + road_slope * vx
+    fz, dfz_dd, dfz_dr = vertical_force(params, deflection, deflection_rate)
+    r_static, r_dyn = dynamic_radius(params, deflection)
+    mu = surface_mu(params, x_road)
+    omega = z[L.X_WHEEL_ANGLE]
+    fx, k_slip = longitudinal_force(params, vx, omega, r_dyn, fz, mu)
+    t_roll, dt_roll = rolling_resistance_torque(params, fz, r_static, omega, r_dyn)
+    for i in range(L.N_COORDINATES):
+        q[i] += jr_x[i] * fx + jr_z[i] * fz
+    q[L.X_WHEEL_ANGLE] += -r_static * fx + t_roll + drive_torque  # eqs. 38, 42
+
+    if with_jacobians:
+        # vertical: u = deflection, ∂u/∂y = -J_Rz + ξ' J_Rx (eq. 70)
+        grad_defl = road_slope * jr_x - jr_z
+        _add_outer(jac_y, jr_z, grad_defl, dfz_dd)
+        _add_outer(jac_z, jr_z, grad_defl, dfz_dr)
+        # longitudinal: F_x = -k (ẋ_R - r_D Ω) with the global derivative k = f_G / v*
+        force_dir = jr_x.copy()
+        force_dir[L.X_WHEEL_ANGLE] -= r_static
+        slip_dir = jr_x.copy()
+        slip_dir[L.X_WHEEL_ANGLE] -= r_dyn
+        _add_outer(jac_z, force_dir, slip_dir, -k_slip)
+        jac_z[L.X_WHEEL_ANGLE, L.X_WHEEL_ANGLE] += dt_roll
+    return fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu
+
+
+@njit(cache=True)
+def brake_direction_response(matrix: np.ndarray, q: np.ndarray, response: np.ndarray):
+    """Solve ``matrix`` [r_q, r_b] = [q, b] in place for b = e_βW - e_βK; return (bᵀr_q, bᵀr_b).
+
+    ``matrix`` (6×6) is destroyed; ``response`` (6×2) receives r_q and r_b. With the mass matrix
+    these are the ω-accelerations without brake and per unit brake torque (MODEL.md §5).
+    """
+    for i in range(L.N_COORDINATES):
+        response[i, 0] = q[i]
+        response[i, 1] = 0.0
+    response[L.X_WHEEL_ANGLE, 1] = 1.0
+    response[L.X_KNUCKLE_ANGLE, 1] = -1.0
+    solve_in_place(matrix, response)
+    free = response[L.X_WHEEL_ANGLE, 0] - response[L.X_KNUCKLE_ANGLE, 0]
+    per_torque = response[L.X_WHEEL_ANGLE, 1] - response[L.X_KNUCKLE_ANGLE, 1]
+    return free, per_torque
+
+
+@njit(cache=True)
+def relative_wheel_speed(x: np.ndarray) -> float:
+    """ω = β̇_W - β̇_K [rad/s], the brake's slip speed (eq. 44)."""
+    return x[L.X_WHEEL_SPEED] - x[L.X_SPEED + L.X_KNUCKLE_ANGLE]
+
+
+@njit(cache=True)
+def rhs(
+    params: np.ndarray,
+    road: np.ndarray,
+    x: np.ndarray,
+    drive_torque: float,
+    brake_torque_max: float,
+    dx: np.ndarray,
+) -> float:
+    """Continuous model ẋ = f(x) into ``dx``; returns the brake torque T_B [Nm] it applied.
+
+    ẏ = z, M ż = q + b T_B, ṡ = g(y, s) (eqs. 48-52). T_B^st is the sticking torque that holds
+    ω̇ = 0 (MODEL.md §5); T_B = clip(T_B^st - d_N ω, ±T_B^mx) (eq. 43).
+    """
+    q = np.empty(L.N_COORDINATES)
+    jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
+    mass = np.empty((L.N_COORDINATES, L.N_COORDINATES))
+    response = np.empty((L.N_COORDINATES, 2))
+    generalized_forces(params, road, x, drive_torque, q, jac, jac, False)
+    mass_matrix(params, x[L.X_KNUCKLE_ANGLE], mass)
+    free, per_torque = brake_direction_response(mass, q, response)
+    omega = relative_wheel_speed(x)
+    static = static_brake_torque(omega, free, per_torque, 0.0)
+    torque, _ = brake_torque(static, omega, brake_torque_max, params[L.P_BRAKE_DAMPING])
+    for i in range(L.N_COORDINATES):
+        dx[i] = x[L.X_SPEED + i]
+        dx[L.X_SPEED + i] = response[i, 0] + response[i, 1] * torque
+    dx[L.X_DAMPER], _ = damper_state_rate(params, x[: L.N_COORDINATES], x[L.X_DAMPER])
+    return torque
+
+
+@njit(cache=True)
+def state_is_plausible(x: np.ndarray) -> bool:
+    """False for a non-finite state or one outside the physical bounds (a diverged solution)."""
+    for i in range(L.N_STATES):
+        if not np.isfinite(x[i]):
+            return False
+    if abs(x[L.X_BUSH_X]) > _MAX_BUSH_DISPLACEMENT or abs(x[L.X_BUSH_Z]) > _MAX_BUSH_DISPLACEMENT:
+        return False
+    if abs(x[L.X_KNUCKLE_ANGLE]) > _MAX_KNUCKLE_ANGLE:
+        return False
+    for i in range(L.X_SPEED, L.X_SPEED + L.N_COORDINATES):
+        if abs(x[i]) > _MAX_SPEED:
+            return False
+    return True
+
+
+#: Names of the rows filled by :func:`output_signals`, in order (units in the docstring).
+SIGNAL_NAMES = (
+    "v",
+    "x",
+    "omega_w",
+    "w_c",
+    "u_b",
+    "w_b",
+    "beta_k",
+    "s_damper",
+    "fx",
+    "fz",
+    "t_b",
+    "slip",
+    "slip_target",
+    "t_d",
+    "t_b_max",
+    "road_z",
+    "mu",
+    "spring_deflection",
+    "spring_force",
+    "damper_force",
+    "wheel_circumferential_speed",
+)
+N_SIGNALS = len(SIGNAL_NAMES)
+
+
+@njit(cache=True)
+def output_signals(
+    params: np.ndarray,
+    road: np.ndarray,
+    x: np.ndarray,
+    drive_torque: float,
+    brake_torque_max: float,
+    out: np.ndarray,
+) -> None:
+    """Fill ``out`` (N_SIGNALS) with the signals of state ``x``, in the order of SIGNAL_NAMES.
+
+    v, x [m/s, m]: chassis speed and distance; omega_w [rad/s]; w_c, u_b, w_b [m], beta_k [rad],
+    s_damper [m]; fx, fz [N] tire forces; t_b [Nm] the continuous model's brake torque; slip λ and
+    slip_target λ* [-] (MODEL.md §4); t_d, t_b_max [Nm] inputs; road_z [m]; mu [-]; spring
+    deflection u_S [m] (< 0 compressed) and force [N]; damper (top-mount) tension [N];
+    wheel circumferential speed r_D Ω [m/s].
+    """
+    dx = np.empty(L.N_STATES)
+    q = np.empty(L.N_COORDINATES)
+    jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
+    torque = rhs(params, road, x, drive_torque, brake_torque_max, dx)
+    fx, fz, _, r_dyn, _, _, vx, road_z, mu = generalized_forces(
+        params, road, x, drive_torque, q, jac, jac, False
+    )
+    y = x[: L.N_COORDINATES]
+    u_s, f_s, _, _, _, _ = spring_element(params, y)
+    u_d, _, _, _ = damper_extension(params, y)
+    tension, _ = top_mount_tension(params, u_d - x[L.X_DAMPER])
+    omega = x[L.X_WHEEL_SPEED]
+    out[0] = x[L.X_VEHICLE_SPEED]
+    out[1] = x[L.X_CHASSIS_X]
+    out[2] = omega
+    out[3] = x[L.X_CHASSIS_Z]
+    out[4] = x[L.X_BUSH_X]
+    out[5] = x[L.X_BUSH_Z]
+    out[6] = x[L.X_KNUCKLE_ANGLE]
+    out[7] = x[L.X_DAMPER]
+    out[8] = fx
+    out[9] = fz
+    out[10] = torque
+    out[11] = braking_slip(vx, omega, r_dyn)
+    out[12] = peak_braking_slip(params, max(fz, 1.0), mu)
+    out[13] = drive_torque
+    out[14] = brake_torque_max
+    out[15] = road_z
+    out[16] = mu
+    out[17] = u_s
+    out[18] = f_s
+    out[19] = tension
+    out[20] = r_dyn * omega
+
+
+def static_equilibrium(params: np.ndarray, road: np.ndarray, speed: float = 0.0) -> np.ndarray:
+    """State at rest on the road under gravity, rolling freely at ``speed`` [m/s] (MODEL.md §2).
+
+    Solves q(y, 0, s) = 0 for (w_C, u_B, w_B, β_K) by Newton's method with a finite-difference
+    Jacobian, with u_C = β_W = 0, the damper unloaded (s = u, F_T = 0) and the tire at its
+    static load; the wheel then turns at Ω = v / r_D, i.e. zero slip and no longitudinal force.
+    """
+    unknowns = (L.X_CHASSIS_Z, L.X_BUSH_X, L.X_BUSH_Z, L.X_KNUCKLE_ANGLE)
+    x = np.zeros(L.N_STATES)
+    q = np.empty(L.N_COORDINATES)
+    jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
+
+    def residual(values: np.ndarray) -> np.ndarray:
+        x[list(unknowns)] = values
+        x[L.X_DAMPER] = damper_extension(params, x[: L.N_COORDINATES])[0]
+        generalized_forces(params, road, x, 0.0, q, jac, jac, False)
+        return q[list(unknowns)].copy()
+
+    values = np.zeros(len(unknowns))
+    scale = np.array([1e-6, 1e-7, 1e-8, 1e-6])  # finite-difference steps [m, m, m, rad]
+    for _ in range(50):
+        r = residual(values)
+        jacobian = np.empty((len(unknowns), len(unknowns)))
+        for j in range(len(unknowns)):
+            probe = values.copy()
+            probe[j] += scale[j]
+            jacobian[:, j] = (residual(probe) - r) / scale[j]
+        step = np.linalg.solve(jacobian, -r)
+        values = values + step
+        if np.max(np.abs(step / scale)) < 1e-6:
+            break
+    else:
+        raise RuntimeError(f"static equilibrium did not converge; residual {residual(values)} N")
+    residual(values)  # leaves x at the solution
+    generalized_forces(params, road, x, 0.0, q, jac, jac, False)
+    r_dyn = generalized_forces(params, road, x, 0.0, q, jac, jac, False)[3]
+    x[L.X_VEHICLE_SPEED] = speed
+    x[L.X_WHEEL_SPEED] = speed / r_dyn
+    return x
+
+
+@njit(cache=True)
+def rhs_jacobian(
+    params: np.ndarray,
+    road: np.ndarray,
+    x: np.ndarray,
+    drive_torque: float,
+    brake_torque_max: float,
+    out: np.ndarray,
+) -> None:
+    """∂f/∂x (13×13) of :func:`rhs` by forward differences with a fixed relative step.
+
+    The step is 1e-7 max(|x_j|, 1e-3), fixed, never grown (MODEL.md §7: scipy's own estimate
+    inflates the probe of a column with zero derivative, β_W for one, until the rhs sees inf).
+    """
+    n = L.N_STATES
+    f0 = np.empty(n)
+    f1 = np.empty(n)
+    probe = x.copy()
+    rhs(params, road, x, drive_torque, brake_torque_max, f0)
+    for j in range(n):
+        step = 1e-7 * max(abs(x[j]), 1e-3)
+        probe[j] = x[j] + step
+        rhs(params, road, probe, drive_torque, brake_torque_max, f1)
+        for i in range(n):
+            out[i, j] = (f1[i] - f0[i]) / step
+        probe[j] = x[j]
