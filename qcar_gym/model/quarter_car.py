@@ -360,7 +360,18 @@ def static_equilibrium(params: np.ndarray, road: np.ndarray, speed: float = 0.0)
     else:
         raise RuntimeError(f"static equilibrium did not converge; residual {residual(values)} N")
     residual(values)  # leaves x at the solution
-    generalized_forces(params, road, x, 0.0, q, jac, jac, False)
+    return free_rolling(params, road, x, speed)
+
+
+def free_rolling(params: np.ndarray, road: np.ndarray, x: np.ndarray, speed: float) -> np.ndarray:
+    """A copy of state ``x`` moving at ``speed`` [m/s] with the wheel rolling free (zero slip).
+
+    Ω = v / r_D with the dynamic radius at the state's tire deflection, so F_x = 0.
+    """
+    x = np.array(x, dtype=float)
+    x[L.X_SPEED : L.X_SPEED + L.N_COORDINATES] = 0.0
+    q = np.empty(L.N_COORDINATES)
+    jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
     r_dyn = generalized_forces(params, road, x, 0.0, q, jac, jac, False)[3]
     x[L.X_VEHICLE_SPEED] = speed
     x[L.X_WHEEL_SPEED] = speed / r_dyn
