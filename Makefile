@@ -25,6 +25,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_integrators.py
+	$(PY) benchmarks/bench_env.py
 
 validate: $(STAMP)
 	$(PY) -m qcar_gym.validation --out runs/validation
