@@ -44,8 +44,10 @@ class PiecewiseLinear:
         if any(b < a for a, b in zip(self.times, self.times[1:], strict=False)):
             raise ValueError(f"PiecewiseLinear times {self.times} must not decrease")
 
-    def __call__(self, t: float) -> float:
-        return float(np.interp(t, self.times, self.values))
+    def __call__(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Torque at time(s) ``t`` [Nm]; an array of times gives an array."""
+        value = np.interp(t, self.times, self.values)
+        return float(value) if np.ndim(value) == 0 else value
 
 
 #: Drive torque of MODEL.md §7: ramp to 430 Nm between 1 and 2 s, hold to 4 s, off at 4.5 s.

@@ -20,7 +20,7 @@ from qcar_gym.integrators.fixed_step import (
 )
 from qcar_gym.model import layout as L
 from qcar_gym.model.quarter_car import N_SIGNALS, SIGNAL_NAMES, output_signals
-from qcar_gym.scenarios import Scenario
+from qcar_gym.scenarios import PiecewiseLinear, Scenario
 
 #: Fixed-step methods by name. "modified_euler" is the default form (the joint form: it meets
 #: the agreement bar against BDF, see README), "modified_euler_split" the paper's split form.
@@ -70,12 +70,24 @@ def _check_step(h: float, t_end: float) -> int:
     return n
 
 
+def _sample(profile, t: np.ndarray) -> np.ndarray:
+    """A torque history on the grid t: one vectorised call where the profile allows it."""
+    if profile is None:
+        return np.zeros_like(t)
+    if isinstance(profile, PiecewiseLinear):
+        return np.asarray(profile(t), dtype=float)
+    return np.array([profile(tk) for tk in t], dtype=float)
+
+
 def _sample_inputs(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    samples = np.array([scenario.inputs(tk) for tk in t], dtype=float)
-    if not np.all(np.isfinite(samples)):
-        k = int(np.flatnonzero(~np.all(np.isfinite(samples), axis=1))[0])
-        raise ValueError(f"torque inputs at t = {t[k]} s are not finite: {samples[k]}")
-    return samples[:, 0].copy(), samples[:, 1].copy()
+    drive = _sample(scenario.drive_torque, t)
+    brake = _sample(scenario.brake_torque, t)
+    for name, samples in (("drive_torque", drive), ("brake_torque", brake)):
+        if samples.shape != t.shape or not np.all(np.isfinite(samples)):
+            bad = np.flatnonzero(~np.isfinite(samples))
+            where = f" at t = {t[bad[0]]} s: {samples[bad[0]]}" if bad.size else ""
+            raise ValueError(f"{name} must give one finite torque per time{where}")
+    return drive, brake
 
 
 def simulate(scenario: Scenario, h: float = 0.002, method: str = "modified_euler") -> Trajectory:

@@ -228,6 +228,13 @@ def convergence_orders(
 # --- output helpers --------------------------------------------------------------------------
 
 
+def _default_file_mode() -> int:
+    """Permission bits a plain ``open()`` would give a new file (mkstemp uses 0o600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -236,6 +243,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             json.dump(data, handle, indent=2, ensure_ascii=False, allow_nan=False)
             handle.write("\n")
+        os.chmod(tmp_name, _default_file_mode())
         os.replace(tmp_name, path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)
@@ -248,6 +256,7 @@ def _save_figure_atomic(figure: Any, path: Path) -> None:
     os.close(fd)
     try:
         figure.savefig(tmp_name, dpi=DPI, format="png")
+        os.chmod(tmp_name, _default_file_mode())
         os.replace(tmp_name, path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)
@@ -554,6 +563,8 @@ def run_study(
     frictionless = scenarios.friction_case(damper_friction=0.0)
     steps = [h / 2**i for i in range(levels)]
     finest = steps[-1]
+    # load the compiled kernels first, so that the reported wall time is that of a warm run
+    simulate(scenarios.reference_manoeuvre(t_end=10 * h), h, method)
     jobs: list[tuple[str, Callable[[], Trajectory]]] = [
         (f"BDF reference (grid {finest * 1e3:g} ms)", lambda: simulate(manoeuvre, finest, "bdf"))
     ]

@@ -55,7 +55,14 @@ K_ACCEL_SCALE = 14  # [m/s²]
 N_CONFIG = 15
 
 # observation layout (the actuator's torque is appended when it is on)
-OBS_FULL = ("vehicle_speed", "wheel_speed", "slip", "wheel_acceleration", "brake_command")
+OBS_FULL = (
+    "vehicle_speed",
+    "wheel_speed",
+    "slip",
+    "wheel_acceleration",
+    "brake_command",
+    "longitudinal_acceleration",
+)
 OBS_SENSORS = ("wheel_speed", "wheel_acceleration", "brake_command", "longitudinal_acceleration")
 OBS_ACTUATOR = "brake_torque_limit"
 
@@ -122,7 +129,8 @@ def observe(car: np.ndarray, config: np.ndarray, obs: np.ndarray) -> None:
         obs[2] = car[C_SLIP]
         obs[3] = _clip(wheel_accel, -1.0, 1.0)
         obs[4] = car[C_COMMAND]
-        last = 5
+        obs[5] = _clip(car[C_ACCEL] / config[K_ACCEL_SCALE], -1.0, 1.0)
+        last = 6
     if config[K_ACTUATOR_TAU] > 0.0:
         obs[last] = car[C_BRAKE_LIMIT] / config[K_TORQUE_MAX]
 

@@ -90,6 +90,7 @@ class QuarterCarBrakeEnv(gym.Env):
     | 2     | braking slip λ = (v - r_D Ω)/v              | -                  | [0, 1]      |
     | 3     | wheel acceleration r_ref Ω̇, period mean     | / 100 m/s²         | [-1, 1]     |
     | 4     | last brake command                          | T_B^mx cmd / T_max | [0, 1]      |
+    | 5     | longitudinal body acceleration, period mean | / 19.62 m/s² (2 g) | [-1, 1]     |
 
     ``observation="sensors"`` gives only what a production ABS measures:
 
@@ -383,7 +384,7 @@ def observation_space(config: np.ndarray) -> spaces.Box:
     if config[K.K_SENSORS] > 0.5:
         low, high = [-0.1, -1.0, 0.0, -1.0], [1.1, 1.0, 1.0, 1.0]
     else:
-        low, high = [0.0 - 0.1, -0.1, 0.0, -1.0, 0.0], [1.1, 1.1, 1.0, 1.0, 1.0]
+        low, high = [-0.1, -0.1, 0.0, -1.0, 0.0, -1.0], [1.1, 1.1, 1.0, 1.0, 1.0, 1.0]
     if config[K.K_ACTUATOR_TAU] > 0.0:
         low.append(0.0)
         high.append(1.0)
