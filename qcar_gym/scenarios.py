@@ -122,11 +122,34 @@ class Scenario:
         rhs_jacobian(self.param_array, self.road, np.asarray(x, dtype=float), drive, brake, out)
         return out
 
-    def signals(self, t: np.ndarray | float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Named signals (:data:`SIGNAL_NAMES`) of states ``x`` ((13,) or (n, 13)) at times t."""
-        states = np.atleast_2d(np.asarray(x, dtype=float))
-        if states.shape[-1] != L.N_STATES and states.shape[0] == L.N_STATES:
-            states = states.T  # solve_ivp's sol.y is (13, n)
+    def signals(
+        self, t: np.ndarray | float, x: np.ndarray, layout: str = "auto"
+    ) -> dict[str, np.ndarray]:
+        """Named signals (:data:`SIGNAL_NAMES`) of states ``x`` at times ``t``.
+
+        ``x`` is one state (13,), or n states as ``layout="rows"`` (n, 13) or
+        ``layout="columns"`` (13, n), the layout of solve_ivp's ``sol.y``. ``"auto"`` picks the
+        one that matches ``len(t)`` and refuses a 13 × 13 array, which fits both.
+        """
+        states = np.asarray(x, dtype=float)
+        n = np.size(t)
+        if layout not in ("auto", "rows", "columns"):
+            raise ValueError(f"layout = {layout!r}; allowed: ['auto', 'rows', 'columns']")
+        if states.ndim == 1:
+            states = states[None, :]
+        elif layout == "columns" or (
+            layout == "auto" and states.shape == (L.N_STATES, n) and states.shape != (n, L.N_STATES)
+        ):
+            states = states.T
+        elif layout == "auto" and states.shape == (n, L.N_STATES) == (L.N_STATES, n):
+            raise ValueError(
+                "x is 13 × 13 with 13 times: pass layout='rows' ((n, 13)) or "
+                "layout='columns' ((13, n), solve_ivp's sol.y)"
+            )
+        if states.shape != (n, L.N_STATES):
+            raise ValueError(
+                f"x of shape {np.shape(x)} does not hold {n} states of {L.N_STATES} entries"
+            )
         times = np.broadcast_to(np.asarray(t, dtype=float), (states.shape[0],))
         out = np.empty((states.shape[0], N_SIGNALS))
         for k in range(states.shape[0]):

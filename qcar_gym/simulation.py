@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -58,7 +59,7 @@ def _all_signals(params, road, states, drive, brake, out):
 
 
 def _check_step(h: float, t_end: float) -> int:
-    if not isinstance(h, (int, float)) or not math.isfinite(h) or h <= 0.0:
+    if isinstance(h, bool) or not isinstance(h, numbers.Real) or not math.isfinite(h) or h <= 0:
         raise ValueError(f"step size h = {h!r} s must be a positive finite number")
     steps = t_end / h
     n = round(steps)

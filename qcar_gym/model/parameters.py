@@ -23,18 +23,20 @@ GRAVITY = 9.81  # [m/s²], MODEL.md §1
 
 
 def _check(obj: Any, name: str, low: float, high: float = math.inf, *, open_low: bool = False):
-    """Raise ``ValueError`` naming ``name`` unless ``low (<)<= value <= high`` and finite."""
+    """Raise ``ValueError`` naming ``name`` and the allowed range unless the value lies in it."""
     value = getattr(obj, name)
-    cls = type(obj).__name__
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
-        raise ValueError(f"{cls}.{name} = {value!r} is not a finite number")
-    bad_low = value <= low if open_low else value < low
-    if bad_low or value > high:
-        lo = "(" if open_low else "["
-        hi = "]" if math.isfinite(high) else ")"
+    lo = "(" if open_low else "["
+    hi = "]" if math.isfinite(high) else ")"
+    allowed = f"the allowed range {lo}{float(low)}, {float(high)}{hi}"
+    number = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(
+        value, bool
+    )
+    if not number or not math.isfinite(value):
         raise ValueError(
-            f"{cls}.{name} = {value!r} is outside the allowed range {lo}{low}, {high}{hi}"
+            f"{type(obj).__name__}.{name} = {value!r} is not a finite number in {allowed}"
         )
+    if (value <= low if open_low else value < low) or value > high:
+        raise ValueError(f"{type(obj).__name__}.{name} = {value!r} is outside {allowed}")
 
 
 def _check_point(obj: Any, name: str) -> None:
