@@ -1,10 +1,14 @@
 """qcar-gym: G. Rill's enhanced quarter car with the modified implicit Euler, for ABS learning."""
 
-import gymnasium as _gym
+from qcar_gym import _numba_cache
 
-from qcar_gym import scenarios
-from qcar_gym.errors import SimulationDivergedError
-from qcar_gym.simulation import METHODS, Trajectory, simulate
+_numba_cache.configure()  # before any compiled module is imported
+
+import gymnasium as _gym  # noqa: E402
+
+from qcar_gym import scenarios  # noqa: E402
+from qcar_gym.errors import SimulationDivergedError  # noqa: E402
+from qcar_gym.simulation import METHODS, Trajectory, simulate  # noqa: E402
 
 __version__ = "0.1.0"
 

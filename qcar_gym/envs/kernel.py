@@ -140,7 +140,9 @@ def _slip_and_target(params: np.ndarray, road: np.ndarray, x: np.ndarray):
     """Braking slip λ and λ* at the current load and surface (MODEL.md §4)."""
     q = np.empty(L.N_COORDINATES)
     jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
-    _, fz, _, r_dyn, _, _, vx, _, mu = generalized_forces(params, road, x, 0.0, q, jac, jac, False)
+    _, fz, _, r_dyn, _, _, vx, _, mu, _ = generalized_forces(
+        params, road, x, 0.0, q, jac, jac, False
+    )
     slip = braking_slip(vx, x[L.X_WHEEL_SPEED], r_dyn)
     return slip, peak_braking_slip(params, max(fz, 1.0), mu)
 
@@ -227,26 +229,34 @@ def control_step(
     return reward_distance, reward_slip, terminated, truncated
 
 
+@njit(cache=True)
+def _car_step(i, params, roads, cars, config, commands, obs, rewards, flags) -> None:
+    r_distance, r_slip, terminated, truncated = control_step(
+        params[i], roads[i], cars[i], config, commands[i], obs[i]
+    )
+    rewards[i, 0] = r_distance
+    rewards[i, 1] = r_slip
+    flags[i, 0] = terminated
+    flags[i, 1] = truncated
+
+
 @njit(cache=True, parallel=True)
-def batch_control_step(
-    params: np.ndarray,
-    roads: np.ndarray,
-    cars: np.ndarray,
-    config: np.ndarray,
-    commands: np.ndarray,
-    obs: np.ndarray,
-    rewards: np.ndarray,
-    flags: np.ndarray,
-) -> None:
-    """:func:`control_step` for every car i (rows of each array) in parallel.
+def batch_control_step(params, roads, cars, config, commands, obs, rewards, flags) -> None:
+    """:func:`control_step` for every car i (rows of each array), threads over the cars.
 
     ``rewards[i] = (distance, slip)``; ``flags[i] = (terminated, truncated)``.
     """
     for i in prange(cars.shape[0]):
-        r_distance, r_slip, terminated, truncated = control_step(
-            params[i], roads[i], cars[i], config, commands[i], obs[i]
-        )
-        rewards[i, 0] = r_distance
-        rewards[i, 1] = r_slip
-        flags[i, 0] = terminated
-        flags[i, 1] = truncated
+        _car_step(i, params, roads, cars, config, commands, obs, rewards, flags)
+
+
+@njit(cache=True)
+def batch_control_step_serial(params, roads, cars, config, commands, obs, rewards, flags) -> None:
+    """:func:`batch_control_step` in one thread, for small batches (waking the thread pool
+    costs more than it saves there, and competes with torch on a loaded machine)."""
+    for i in range(cars.shape[0]):
+        _car_step(i, params, roads, cars, config, commands, obs, rewards, flags)
+
+
+#: Batches smaller than this run serially.
+PARALLEL_MIN_CARS = 16

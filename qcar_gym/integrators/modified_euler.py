@@ -29,6 +29,7 @@ from qcar_gym.model.quarter_car import (
     relative_wheel_speed,
 )
 from qcar_gym.model.suspension import damper_state_update
+from qcar_gym.model.tire import longitudinal_force
 
 N = L.N_COORDINATES
 
@@ -53,6 +54,33 @@ def _finish(x, dz, h, x_pred, x_new):
     x_new[L.X_DAMPER] = x_pred[L.X_DAMPER]
 
 
+#: The joint step re-solves with a secant tire slope when the linearised longitudinal force
+#: misses the characteristic at the end of the step by more than this share of the load [J].
+SECANT_TOLERANCE = 0.001
+
+
+@njit(cache=True)
+def _joint_solve(x, implicit, q, h, brake_torque_max, brake_damping, work, response, dz):
+    """Δz of eq. 65 for the matrix ``implicit`` (kept), with the brake; returns (T_B, slope).
+
+    The brake's static torque makes ω_{k+1} = 0 in the same 6×6 update (the response of ω to a
+    brake torque comes from M_I⁻¹ b); its secant slope enters M_I as a rank-one term, solved
+    by Sherman-Morrison on the same factorisation.
+    """
+    work[:, :] = implicit
+    free, per_torque = brake_direction_response(work, q, response)
+    omega = relative_wheel_speed(x)
+    static = static_brake_torque(omega, free, per_torque, 1.0 / h)
+    torque, slope = brake_torque(static, omega, brake_torque_max, brake_damping)
+    # (M_I0 + α b bᵀ)⁻¹ (q + b T_B) with α = -h dT_B/dω (Sherman-Morrison)
+    alpha = -h * slope
+    b_dot = free + per_torque * torque
+    correction = alpha * b_dot / (1.0 + alpha * per_torque)
+    for i in range(N):
+        dz[i] = h * (response[i, 0] + response[i, 1] * (torque - correction))
+    return torque, slope
+
+
 @njit(cache=True)
 def step_joint(
     params: np.ndarray,
@@ -65,36 +93,52 @@ def step_joint(
 ) -> float:
     """One joint-form step x_k → x_{k+1} into ``x_new``; returns the brake torque applied [Nm].
 
-    The brake's static torque makes ω_{k+1} = 0 in the same 6×6 update (the response of ω to a
-    brake torque comes from M_I⁻¹ b); its secant slope enters M_I as a rank-one term, solved
-    by Sherman-Morrison on the same factorisation.
+    Tire secant step: the longitudinal force enters M_I with the global derivative
+    k = f_G/v* (MODEL.md §4), the tangent near zero slip. When the wheel speed changes so much
+    in one step that the linear force k·Δ(v_x - r_D Ω) overshoots the characteristic (the brake
+    biting on a rolling wheel, a release from lock), the step is solved again with the secant
+    slope through the characteristic's value at the predicted end (clamped to [0, k]), as eq. 74
+    does for the brake. Without it the overshoot hands the chassis forces beyond the friction
+    limit, and a switching brake could stop shorter than μ_peak allows.
     """
     x_pred = np.empty(L.N_STATES)
     q = np.empty(N)
     jac_y = np.empty((N, N))
     jac_z = np.empty((N, N))
     implicit = np.empty((N, N))
+    work = np.empty((N, N))
     response = np.empty((N, 2))
     dz = np.empty(N)
     _predict(params, x, h, x_pred)
-    generalized_forces(params, road, x_pred, drive_torque, q, jac_y, jac_z, True)
+    fx, fz, k_slip, r_dyn, r_static, _, vx, _, mu, lever = generalized_forces(
+        params, road, x_pred, drive_torque, q, jac_y, jac_z, True
+    )
     mass_matrix(params, x[L.X_KNUCKLE_ANGLE], implicit)
     for i in range(N):
         for j in range(N):
             implicit[i, j] -= h * jac_z[i, j] + h * h * jac_y[i, j]  # eq. 66
-    free, per_torque = brake_direction_response(implicit, q, response)
-    omega = relative_wheel_speed(x)
-    static = static_brake_torque(omega, free, per_torque, 1.0 / h)
-    torque, slope = brake_torque(static, omega, brake_torque_max, params[L.P_BRAKE_DAMPING])
-    # (M_I0 + α b bᵀ)⁻¹ (q + b T_B) with α = -h dT_B/dω (Sherman-Morrison)
-    alpha = -h * slope
-    b_dot = free + per_torque * torque
-    correction = alpha * b_dot / (1.0 + alpha * per_torque)
-    for i in range(N):
-        dz[i] = h * (response[i, 0] + response[i, 1] * (torque - correction))
+    damping = params[L.P_BRAKE_DAMPING]
+    torque, slope = _joint_solve(x, implicit, q, h, brake_torque_max, damping, work, response, dz)
+    # change of the wheel-centre speed and of the slip velocity u = v_x - r_D Ω over the step
+    dvx = dz[L.X_CHASSIS_X] + dz[L.X_BUSH_X] + lever * dz[L.X_KNUCKLE_ANGLE]
+    du = dvx - r_dyn * dz[L.X_WHEEL_ANGLE]
+    if k_slip > 0.0 and du != 0.0:
+        omega_end = x[L.X_WHEEL_SPEED] + dz[L.X_WHEEL_ANGLE]
+        f_end, _ = longitudinal_force(params, vx + dvx, omega_end, r_dyn, fz, mu)
+        if abs(fx - k_slip * du - f_end) > SECANT_TOLERANCE * fz:
+            secant = min(max(-(f_end - fx) / du, 0.0), k_slip)
+            # M_I holds +h k (J_Rx - r_S e_W) ⊗ (J_Rx - r_D e_W); replace k by the secant
+            force_dir = (1.0, 0.0, 1.0, 0.0, lever, -r_static)
+            slip_dir = (1.0, 0.0, 1.0, 0.0, lever, -r_dyn)
+            for i in range(N):
+                for j in range(N):
+                    implicit[i, j] += h * (secant - k_slip) * force_dir[i] * slip_dir[j]
+            torque, slope = _joint_solve(
+                x, implicit, q, h, brake_torque_max, damping, work, response, dz
+            )
     _finish(x, dz, h, x_pred, x_new)
     # torque at the end of the step on the secant: T_B + dT_B/dω (ω_{k+1} - ω_k)
-    return torque + slope * (relative_wheel_speed(x_new) - omega)
+    return torque + slope * (relative_wheel_speed(x_new) - relative_wheel_speed(x))
 
 
 @njit(cache=True)

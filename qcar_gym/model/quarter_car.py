@@ -85,7 +85,8 @@ def generalized_forces(
     """Generalized forces q(y, z, s) [N, Nm] of everything but the brake, and ∂q_a/∂y, ∂q_a/∂z.
 
     Fills ``q`` (6) and, if ``with_jacobians``, ``jac_y`` and ``jac_z`` (6×6). Returns the tire
-    quantities ``(fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu)``.
+    quantities ``(fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu, wheel_lever)`` where
+    ``wheel_lever`` = ∂x_R/∂β_K [m/rad], the β_K entry of J_Rx (eq. 39).
     """
     y = x[: L.N_COORDINATES]
     z = x[L.X_SPEED : L.X_SPEED + L.N_COORDINATES]
@@ -173,7 +174,7 @@ def generalized_forces(
         slip_dir[L.X_WHEEL_ANGLE] -= r_dyn
         _add_outer(jac_z, force_dir, slip_dir, -k_slip)
         jac_z[L.X_WHEEL_ANGLE, L.X_WHEEL_ANGLE] += dt_roll
-    return fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu
+    return fx, fz, k_slip, r_dyn, r_static, x_road, vx, road_z, mu, drx
 
 
 @njit(cache=True)
@@ -295,7 +296,7 @@ def output_signals(
     q = np.empty(L.N_COORDINATES)
     jac = np.empty((L.N_COORDINATES, L.N_COORDINATES))
     torque = rhs(params, road, x, drive_torque, brake_torque_max, dx)
-    fx, fz, _, r_dyn, _, _, vx, road_z, mu = generalized_forces(
+    fx, fz, _, r_dyn, _, _, vx, road_z, mu, _ = generalized_forces(
         params, road, x, drive_torque, q, jac, jac, False
     )
     y = x[: L.N_COORDINATES]
@@ -345,6 +346,9 @@ def static_equilibrium(params: np.ndarray, road: np.ndarray, speed: float = 0.0)
         return q[list(unknowns)].copy()
 
     values = np.zeros(len(unknowns))
+    # start with the tire on the road: the chassis follows the road height under the wheel, so
+    # that a dip deeper than the tire's static deflection does not start it off the ground
+    values[0] = road_height(road, params[L.P_CB_X] + params[L.P_BR_X])[0]
     scale = np.array([1e-6, 1e-7, 1e-8, 1e-6])  # finite-difference steps [m, m, m, rad]
     for _ in range(50):
         r = residual(values)

@@ -116,7 +116,12 @@ class BatchedQuarterCarVecEnv(VecEnv):
         np.clip(0.5 * (a + 1.0), 0.0, 1.0, out=self._commands)
 
     def step_wait(self):
-        K.batch_control_step(
+        kernel = (
+            K.batch_control_step
+            if self.num_envs >= K.PARALLEL_MIN_CARS
+            else K.batch_control_step_serial
+        )
+        kernel(
             self.params,
             self.roads,
             self.cars,
