@@ -195,7 +195,7 @@ def test_random_actions_stay_in_bounds_on_all_surfaces_and_roads():
             assert np.all(np.isfinite(obs))
             assert math.isfinite(reward)
             assert reward == info["reward_distance"] + info["reward_slip"]
-            assert info["reward_distance"] <= 0.0 and info["reward_slip"] <= 0.0
+            assert info["reward_slip"] <= 0.0
             assert 0.0 <= info["slip"] <= 1.0 and 0.0 < info["slip_target"] < 0.5
             assert not (terminated and truncated)
             if terminated or truncated:
@@ -238,9 +238,10 @@ def test_final_info_stopping_figures(surface):
     assert mu_peak > final["mu"]  # the base tire's peak is above μ_n (Rill's TMeasy data)
     # a stop cannot be shorter than the ideal one; a half-torque stop is not absurdly long
     assert final["d_ideal"] < final["stopping_distance"] < 5.0 * final["d_ideal"]
-    # the distance rewards add up to -w_d d_stop / d_ideal
+    # the distance rewards add up to -w_d (d_stop / d_ideal - 1 + v_stop² / v0²)
     total_distance = sum(info["reward_distance"] for info in infos[1:])
-    expected = -final["stopping_distance"] / final["d_ideal"]
+    v_stop = final["vehicle_speed"]
+    expected = -(final["stopping_distance"] / final["d_ideal"] - 1.0 + v_stop**2 / v0**2)
     assert total_distance == pytest.approx(expected, rel=1e-9)
     assert sum(rewards) == pytest.approx(
         sum(i["reward_distance"] + i["reward_slip"] for i in infos)

@@ -180,8 +180,14 @@ def control_step(
     """Advance one control period with the brake command ``command`` ∈ [0, 1] (of T_max).
 
     Returns ``(reward_distance, reward_slip, terminated, truncated)``. Rewards per period:
-    -w_d Δx / d_ideal and -w_s Σ|λ - λ*| h / t_ideal over the physics steps, so that an
-    episode's sums are -w_d d_stop/d_ideal and -w_s (mean |λ - λ*|) t_stop/t_ideal.
+
+    * reward_distance = -w_d (Δx - (v_k² - v_{k+1}²)/(2 a*)) / d_ideal, with a* = μ_peak g:
+      the distance travelled beyond what an ideal stop needs for the same loss of speed. Its
+      sum over an episode is -w_d (d_stop/d_ideal - 1 + v_stop²/v0²), so the return contains
+      -d_stop/d_ideal, and every period pays at once for a deceleration short of a* (the
+      ideal-stop distance v²/(2 a*) acts as a potential, Ng et al. 1999);
+    * reward_slip = -w_s Σ|λ - λ*| h / t_ideal over the physics steps, summing to
+      -w_s (mean |λ - λ*|) t_stop/t_ideal.
     Sets ``car[C_STATUS] = 1`` and stops when the solution diverges.
     """
     h = config[K_STEP]
@@ -222,7 +228,10 @@ def control_step(
     elapsed = car[C_TIME] - start_time
     car[C_WHEEL_ACCEL] = (x[L.X_WHEEL_SPEED] - start_wheel) / elapsed
     car[C_ACCEL] = (x[L.X_VEHICLE_SPEED] - start_speed) / elapsed
-    reward_distance = -config[K_W_DISTANCE] * (x[L.X_CHASSIS_X] - start_distance) / car[C_D_IDEAL]
+    ideal_deceleration = 2.0 * car[C_D_IDEAL] / (car[C_T_IDEAL] * car[C_T_IDEAL])  # μ_peak g
+    ideal_distance = (start_speed**2 - x[L.X_VEHICLE_SPEED] ** 2) / (2.0 * ideal_deceleration)
+    travelled = x[L.X_CHASSIS_X] - start_distance
+    reward_distance = -config[K_W_DISTANCE] * (travelled - ideal_distance) / car[C_D_IDEAL]
     reward_slip = -config[K_W_SLIP] * slip_error / car[C_T_IDEAL]
     truncated = (not terminated) and car[C_TIME] >= config[K_MAX_TIME] - 0.5 * h
     observe(car, config, obs)

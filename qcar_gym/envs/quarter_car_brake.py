@@ -107,10 +107,19 @@ class QuarterCarBrakeEnv(gym.Env):
 
     ## Rewards
     Per control period, ``reward = reward_distance + reward_slip`` with
-    ``reward_distance = -w_d Δx / d_ideal`` (the return contains -w_d · stopping distance /
-    d_ideal) and ``reward_slip = -w_s Σ |λ - λ*| h / t_ideal`` over the 2 ms steps, where λ* is
-    the slip at the friction peak for the current surface and wheel load (known to the simulator,
-    not observed) and t_ideal = v0/(μ_peak g). Both terms are in ``info`` as ``reward_<name>``.
+
+    * ``reward_distance = -w_d (Δx - (v_k² - v_{k+1}²)/(2 μ_peak g)) / d_ideal``: the distance
+      travelled beyond what an ideal stop needs for the same loss of speed. Summed over an
+      episode it is ``-w_d (d_stop/d_ideal - 1 + v_stop²/v0²)``, so the return contains
+      -stopping distance / d_ideal, and each period pays at once for a deceleration short of
+      μ_peak g (the ideal remaining distance v²/(2 μ_peak g) acts as a potential; without it the
+      benefit of braking harder arrives only seconds later, beyond a discounted horizon);
+    * ``reward_slip = -w_s Σ |λ - λ*| h / t_ideal`` over the 2 ms steps, where λ* is the slip
+      at the friction peak for the current surface and wheel load (known to the simulator, not
+      observed) and t_ideal = v0/(μ_peak g).
+
+    μ_peak is that of the starting surface at the static load. Both terms are in ``info`` as
+    ``reward_<name>``. An ideal stop scores about 0, a locked wheel about -0.9 (dry).
 
     ## Starting State
     Static equilibrium on the road (computed numerically), vehicle speed v0, wheel rolling
