@@ -527,12 +527,20 @@ def run_episode(
         [m], ``v0`` [m/s], ``mu``, ``mu_peak``, ...) plus ``return`` (the episode return),
         ``length`` (steps), ``terminated``, ``truncated`` and the per-step float64 arrays
         ``time`` [s], ``vehicle_speed`` [m/s], ``wheel_speed`` [rad/s], ``slip``,
-        ``slip_target`` [-] and ``brake_torque`` [Nm] (the applied T_B, sign as in the env's
-        info: negative while braking forward), each ``length + 1`` long, starting with the
-        reset state.
+        ``slip_target`` [-], ``brake_torque`` [Nm] (the applied T_B, sign as in the env's
+        info: negative while braking forward) and ``distance`` [m], each ``length + 1`` long,
+        starting with the reset state.
     """
     obs, info = env.reset(seed=seed, options=options)
-    keys = ("time", "vehicle_speed", "wheel_speed", "slip", "slip_target", "brake_torque")
+    keys = (
+        "time",
+        "vehicle_speed",
+        "wheel_speed",
+        "slip",
+        "slip_target",
+        "brake_torque",
+        "distance",
+    )
     traces: dict[str, list[float]] = {key: [info[key]] for key in keys}
     state = None
     episode_start = True

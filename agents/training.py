@@ -1,0 +1,228 @@
+"""Training support: Zoo-style hyperparameter files, atomic saves, callbacks, validation set.
+
+Used by ``train.py``; kept here so that tests and other scripts can reuse each piece.
+"""
+
+from __future__ import annotations
+
+import inspect
+import io
+import json
+import os
+import pickle
+import platform
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+from stable_baselines3 import PPO, SAC, TD3
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecNormalize
+
+import qcar_gym
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+
+#: Keys of a hyperparameter entry that are not arguments of the algorithm.
+RUN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "noise_type", "noise_std")
+NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma")
+POLICY_KWARGS_KEYS = ("net_arch", "log_std_init", "activation_fn", "ortho_init", "squash_output")
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+
+#: Fixed validation scenarios of the EvalCallback: flat road, every surface, two speeds.
+VALIDATION_SCENARIOS: tuple[dict[str, Any], ...] = tuple(
+    {"surface": surface, "v0": v0 / 3.6, "road": "flat"}
+    for surface in ("dry", "wet", "snow", "ice")
+    for v0 in (60.0, 110.0)
+)
+
+
+class HyperparameterError(ValueError):
+    """A hyperparameter file that cannot be used as it is."""
+
+
+def hyperparams_path(algo: str, path: str | os.PathLike | None = None) -> Path:
+    """The file to read: ``path`` if given, else ``agents/hyperparams/<algo>.yml``."""
+    return Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
+
+
+def load_hyperparams(algo: str, path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """Read and validate the entry for QuarterCarBrake-v0 of a Zoo-format YAML file.
+
+    Unknown keys, string-valued ``policy_kwargs``/``normalize`` (the Zoo's Python snippets,
+    which are never evaluated here) and unknown activation names raise
+    :class:`HyperparameterError` naming the key and what is allowed.
+    """
+    if algo not in ALGORITHMS:
+        raise HyperparameterError(f"unknown algorithm {algo!r}; allowed: {list(ALGORITHMS)}")
+    file = hyperparams_path(algo, path)
+    if not file.is_file():
+        raise HyperparameterError(f"hyperparameter file {str(file)!r} does not exist")
+    with open(file) as f:
+        try:
+            content = yaml.safe_load(f)
+        except yaml.YAMLError as error:
+            raise HyperparameterError(f"{file}: not valid YAML ({error})") from None
+    if not isinstance(content, dict) or qcar_gym.ENV_ID not in content:
+        raise HyperparameterError(f"{file}: needs a top-level entry {qcar_gym.ENV_ID!r}")
+    entry = dict(content[qcar_gym.ENV_ID] or {})
+    run_keys = set(RUN_KEYS) - ({"noise_type", "noise_std"} if algo == "ppo" else set())
+    allowed = run_keys | _algorithm_arguments(ALGORITHMS[algo])
+    unknown = sorted(set(entry) - allowed)
+    if unknown:
+        raise HyperparameterError(
+            f"{file}: unknown key(s) {unknown} for {algo}; allowed: {sorted(allowed)}"
+        )
+    for key in ("normalize", "policy_kwargs", "env_kwargs"):
+        value = entry.get(key)
+        if value is not None and not isinstance(value, (dict, bool)):
+            raise HyperparameterError(
+                f"{file}: {key} = {value!r} must be a mapping (strings are not evaluated)"
+            )
+    if isinstance(entry.get("normalize"), dict):
+        _check_keys(file, "normalize", entry["normalize"], NORMALIZE_KEYS)
+    if isinstance(entry.get("policy_kwargs"), dict):
+        _check_keys(file, "policy_kwargs", entry["policy_kwargs"], POLICY_KWARGS_KEYS)
+        act = entry["policy_kwargs"].get("activation_fn")
+        if act is not None and act not in ACTIVATIONS:
+            raise HyperparameterError(
+                f"{file}: activation_fn = {act!r}; allowed: {list(ACTIVATIONS)}"
+            )
+    return entry
+
+
+def _check_keys(file: Path, name: str, mapping: dict, allowed: tuple[str, ...]) -> None:
+    unknown = sorted(set(mapping) - set(allowed))
+    if unknown:
+        raise HyperparameterError(
+            f"{file}: unknown {name} key(s) {unknown}; allowed: {list(allowed)}"
+        )
+
+
+def _algorithm_arguments(algorithm: type[BaseAlgorithm]) -> set[str]:
+    names = set(inspect.signature(algorithm.__init__).parameters)
+    internal = {"self", "env", "policy", "tensorboard_log", "verbose", "seed", "device"}
+    return {name for name in names - internal if not name.startswith("_")}
+
+
+def model_arguments(algo: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """Keyword arguments for the algorithm's constructor from a validated entry."""
+    import torch
+
+    kwargs = {k: v for k, v in entry.items() if k not in RUN_KEYS}
+    policy_kwargs = dict(entry.get("policy_kwargs") or {})
+    if "activation_fn" in policy_kwargs:
+        policy_kwargs["activation_fn"] = {
+            "tanh": torch.nn.Tanh,
+            "relu": torch.nn.ReLU,
+            "elu": torch.nn.ELU,
+            "leaky_relu": torch.nn.LeakyReLU,
+        }[policy_kwargs["activation_fn"]]
+    if policy_kwargs:
+        kwargs["policy_kwargs"] = policy_kwargs
+    if algo in ("sac", "td3") and entry.get("noise_type") == "normal":
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, entry["noise_std"]))
+    return kwargs
+
+
+def normalize_arguments(entry: dict[str, Any]) -> dict[str, Any] | None:
+    """``VecNormalize`` arguments, or None when the entry does not normalize."""
+    value = entry.get("normalize", False)
+    if value is False or value is None:
+        return None
+    return {} if value is True else dict(value)
+
+
+# --- atomic saving ----------------------------------------------------------------------------
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and a rename (never a half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def save_model(model: BaseAlgorithm, path: str | os.PathLike) -> None:
+    """Save an SB3 model atomically to ``path`` (a .zip)."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def save_normalizer(normalizer: VecNormalize, path: str | os.PathLike) -> None:
+    """Save a VecNormalize's statistics atomically (a pickle, as ``VecNormalize.save``)."""
+    atomic_write_bytes(path, pickle.dumps(normalizer))
+
+
+def save_json(path: str | os.PathLike, data: Any) -> None:
+    atomic_write_bytes(path, json.dumps(data, indent=2, default=str).encode())
+
+
+class AtomicCheckpointCallback(CheckpointCallback):
+    """SB3's CheckpointCallback with atomic saves of the model and its normalizer."""
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            save_model(self.model, self._checkpoint_path(extension="zip"))
+            normalizer = self.model.get_vec_normalize_env()
+            if self.save_vecnormalize and normalizer is not None:
+                save_normalizer(normalizer, self._checkpoint_path("vecnormalize_", extension="pkl"))
+        return True
+
+
+class SaveBestCallback(BaseCallback):
+    """``callback_on_new_best`` of the EvalCallback: saves model and normalizer atomically."""
+
+    def __init__(self, folder: str | os.PathLike):
+        super().__init__()
+        self.folder = Path(folder)
+
+    def _on_step(self) -> bool:
+        save_model(self.model, self.folder / "model.zip")
+        normalizer = self.model.get_vec_normalize_env()
+        if normalizer is not None:
+            save_normalizer(normalizer, self.folder / "vecnormalize.pkl")
+        return True
+
+
+class ScenarioCycle(gym.Wrapper):
+    """Resets walk through a fixed list of ``reset`` options with fixed seeds (validation)."""
+
+    def __init__(self, env: gym.Env, scenarios: tuple[dict[str, Any], ...], seed: int = 0):
+        super().__init__(env)
+        self.scenarios = scenarios
+        self.seed_base = seed
+        self.index = 0
+
+    def reset(self, *, seed=None, options=None):
+        k = self.index % len(self.scenarios)
+        self.index += 1
+        return self.env.reset(seed=self.seed_base + k, options=dict(self.scenarios[k]))
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a run depends on, and the Python/platform."""
+    import gymnasium
+    import numba
+    import stable_baselines3
+    import torch
+
+    return {
+        "qcar_gym": qcar_gym.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+    }
