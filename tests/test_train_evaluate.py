@@ -1,0 +1,222 @@
+"""train.py and evaluate.py end to end on tiny settings, and their error handling."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import evaluate
+import train
+from agents import load_policy
+from agents.policy import PolicyLoadError
+from agents.training import HyperparameterError, load_hyperparams
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--timesteps", "2048", "--n-envs", "8", "--eval-freq", "1024", "--no-progress"]
+QUICK_GRID = ["--speeds", "50", "--surfaces", "dry,ice", "--roads", "flat", "--episodes", "1"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "ppo"
+    code = train.main([*TINY, "--checkpoint-freq", "1024", "--out", str(out)])
+    assert code == 0
+    return out
+
+
+def test_tiny_training_saves_model_normaliser_config_and_checkpoints(tiny_run):
+    for name in ("model.zip", "vecnormalize.pkl", "config.json", "evaluations.npz"):
+        assert (tiny_run / name).stat().st_size > 0, name
+    assert (tiny_run / "best" / "model.zip").is_file()
+    assert sorted(p.name for p in (tiny_run / "checkpoints").iterdir()) == [
+        "model_1024_steps.zip",
+        "model_2048_steps.zip",
+        "model_vecnormalize_1024_steps.pkl",
+        "model_vecnormalize_2048_steps.pkl",
+    ]
+    assert not list(tiny_run.rglob("*.tmp")), "a temporary file was left behind"
+    config = json.loads((tiny_run / "config.json").read_text())
+    assert config["algo"] == "ppo" and config["seed"] == 0
+    assert config["num_timesteps"] == 2048 and config["interrupted"] is False
+    assert config["env_kwargs"]["control_period"] == 0.01
+    for package in ("numpy", "torch", "stable_baselines3", "gymnasium", "numba"):
+        assert config["versions"][package]
+
+
+def test_resume_continues_the_step_count(tiny_run, tmp_path):
+    out = tmp_path / "resumed"
+    assert train.main([*TINY, "--resume", str(tiny_run), "--out", str(out)]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["num_timesteps"] == 4096  # 2048 before + 2048 now
+    assert config["resumed_from"] == str(tiny_run)
+
+
+def test_resume_from_a_checkpoint(tiny_run, tmp_path):
+    checkpoint = tiny_run / "checkpoints" / "model_1024_steps.zip"
+    out = tmp_path / "from_checkpoint"
+    assert train.main([*TINY, "--resume", str(checkpoint), "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["num_timesteps"] == 1024 + 2048
+
+
+def test_load_policy_predicts_on_raw_observations(tiny_run):
+    policy = load_policy(tiny_run)
+    assert policy.env_kwargs == {"control_period": 0.01}
+    obs = np.array([0.9, 0.9, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+    action, state = policy.predict(obs)
+    assert action.shape == (1,) and state is None and np.all(np.abs(action) <= 1.0)
+    # the checkpoint's own normaliser is found next to it
+    checkpoint = load_policy(tiny_run / "checkpoints" / "model_1024_steps.zip")
+    assert checkpoint.normalizer is not None
+
+
+def test_evaluate_writes_every_output(tiny_run, tmp_path):
+    out = tmp_path / "eval"
+    code = evaluate.main(
+        ["--model", str(tiny_run), *QUICK_GRID, "--out", str(out), "--no-progress"]
+    )
+    assert code == 0
+    for name in (
+        "episodes.csv",
+        "summary.csv",
+        "summary.json",
+        "summary.md",
+        "r13h.json",
+        "stopping_distance.png",
+        "time_histories.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "stopping_distance.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = (out / "episodes.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 * 2  # header + 4 controllers × 2 surfaces
+    summary = json.loads((out / "summary.json").read_text())["summary"]
+    by_key = {(e["surface"], e["controller"]): e for e in summary}
+    for surface in ("dry", "ice"):
+        locked = by_key[(surface, "locked")]["distance_ratio"]
+        oracle = by_key[(surface, "oracle")]["distance_ratio"]
+        assert 1.25 < locked < 1.40 and oracle < 1.06, (surface, locked, oracle)
+    r13h = json.loads((out / "r13h.json").read_text())
+    assert r13h["oracle"]["mu_jump"]["high_to_low"]["pass"] is True
+    assert r13h["oracle"]["mu_jump"]["low_to_high"]["pass"] is True
+    assert r13h["locked"]["mu_jump"]["high_to_low"]["pass"] is False
+
+
+def _run_script(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--controllers", "policy,magic"], "unknown controller 'magic'"),
+        (["--surfaces", "dry,lava"], "unknown surface 'lava'"),
+        (["--roads", "gravel"], "unknown road 'gravel'"),
+        (["--speeds", "fast"], "must be numbers"),
+        (["--speeds", "-5"], "outside the allowed range"),
+        (["--episodes", "0"], "at least 1"),
+    ],
+)
+def test_evaluate_rejects_bad_arguments_and_writes_nothing(tmp_path, arguments, message, capsys):
+    out = tmp_path / "eval"
+    assert evaluate.main([*arguments, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_evaluate_missing_and_corrupt_model(tmp_path, tiny_run, capsys):
+    out = tmp_path / "eval"
+    assert evaluate.main(["--model", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "model.zip").write_bytes(b"not a zip file")
+    assert evaluate.main(["--model", str(corrupt), "--out", str(out)]) == 2
+    assert "corrupt" in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(PolicyLoadError, match=r"no model\.zip"):
+        load_policy(tmp_path)
+
+
+def test_bad_hyperparameter_files(tmp_path):
+    unknown = tmp_path / "unknown.yml"
+    unknown.write_text("QuarterCarBrake-v0:\n  n_envs: 4\n  learning_rat: 0.1\n")
+    with pytest.raises(HyperparameterError, match=r"unknown key\(s\) \['learning_rat'\]"):
+        load_hyperparams("ppo", unknown)
+    snippet = tmp_path / "snippet.yml"
+    snippet.write_text('QuarterCarBrake-v0:\n  policy_kwargs: "dict(net_arch=[64])"\n')
+    with pytest.raises(HyperparameterError, match="must be a mapping"):
+        load_hyperparams("ppo", snippet)
+    activation = tmp_path / "activation.yml"
+    activation.write_text("QuarterCarBrake-v0:\n  policy_kwargs: {activation_fn: sigmoid}\n")
+    with pytest.raises(HyperparameterError, match="activation_fn = 'sigmoid'"):
+        load_hyperparams("ppo", activation)
+    with pytest.raises(HyperparameterError, match="unknown algorithm 'dqn'"):
+        load_hyperparams("dqn")
+
+
+def test_train_with_a_bad_yaml_exits_nonzero_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.yml"
+    bad.write_text("QuarterCarBrake-v0:\n  n_envs: 4\n  bogus: 1\n")
+    out = tmp_path / "run"
+    result = _run_script("train.py", "--hyperparams", str(bad), "--out", str(out))
+    assert result.returncode == 2 and "unknown key(s) ['bogus']" in result.stderr
+    assert not out.exists()
+
+
+def test_train_and_evaluate_help_document_every_option():
+    help_text = _run_script("train.py", "--help").stdout
+    for option in (
+        "--algo",
+        "--timesteps",
+        "--n-envs",
+        "--seed",
+        "--surface",
+        "--road",
+        "--control-period",
+        "--observation",
+        "--hyperparams",
+        "--out",
+        "--resume",
+    ):
+        assert option in help_text, option
+    help_text = _run_script("evaluate.py", "--help").stdout
+    for option in (
+        "--model",
+        "--controllers",
+        "--surfaces",
+        "--speeds",
+        "--roads",
+        "--episodes",
+        "--seed",
+        "--out",
+    ):
+        assert option in help_text, option
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_algorithms_train(tmp_path, algo):
+    out = tmp_path / algo
+    code = train.main(
+        [
+            "--algo",
+            algo,
+            "--timesteps",
+            "600",
+            "--n-envs",
+            "2",
+            "--eval-freq",
+            "100000",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0 and (out / "model.zip").is_file()
+    policy = load_policy(out)
+    assert policy.config["algo"] == algo
