@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv demo test bench lint format validate clean
+.PHONY: venv demo test bench lint format validate train evaluate clean
 
 venv: $(STAMP)
 
@@ -16,8 +16,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet torch==2.13.0 -e ".[dev]"
 	touch $(STAMP)
 
+# The main job: a short PPO training run, then the evaluation of the shipped policy and the
+# baselines on the default grid (table in the terminal, files and plots in runs/evaluate).
 demo: $(STAMP)
-	$(PY) -m qcar_gym.validation --out runs/validation
+	$(PY) train.py --timesteps 300000 --out runs/demo
+	$(PY) evaluate.py --out runs/evaluate
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -29,6 +32,12 @@ bench: $(STAMP)
 
 validate: $(STAMP)
 	$(PY) -m qcar_gym.validation --out runs/validation
+
+train: $(STAMP)
+	$(PY) train.py
+
+evaluate: $(STAMP)
+	$(PY) evaluate.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

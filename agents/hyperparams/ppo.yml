@@ -1,25 +1,26 @@
 # PPO for QuarterCarBrake-v0, in the RL Baselines3 Zoo layout (keyed by env id).
 # Differences from the Zoo: `policy_kwargs`, `normalize` and `env_kwargs` are YAML mappings, never
 # Python strings (nothing here is evaluated). `activation_fn` is a name: tanh, relu, elu, leaky_relu.
+# Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 6e6
   policy: MlpPolicy
   n_envs: 128
   n_steps: 128
   batch_size: 4096
-  n_epochs: 5
+  n_epochs: 10
   learning_rate: !!float 3e-4
-  gamma: 0.99
-  gae_lambda: 0.95
+  gamma: 0.98
+  gae_lambda: 0.92
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
   normalize:
-    norm_obs: false
+    norm_obs: true
     norm_reward: true
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -1.5
     activation_fn: tanh
   env_kwargs:
     control_period: 0.01
