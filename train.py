@@ -67,7 +67,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--out", help="run folder (default: runs/<algo>)")
     parser.add_argument("--resume", help="run folder or checkpoint .zip to continue from")
     parser.add_argument(
-        "--eval-freq", type=int, default=200_000, help="env steps between validations"
+        "--eval-freq", type=int, default=500_000, help="env steps between validations"
     )
     parser.add_argument(
         "--checkpoint-freq", type=int, default=1_000_000, help="env steps between checkpoints"

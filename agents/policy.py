@@ -47,7 +47,8 @@ def _resolve(path: str | Path | None) -> tuple[Path, Path]:
     """(model zip, run folder) for a run folder or a model file."""
     path = Path(path) if path is not None else PRETRAINED_DIR
     if path.is_dir():
-        for candidate in (path / "model.zip", path / "best" / "model.zip"):
+        # the EvalCallback's best model on the validation scenarios, else the final one
+        for candidate in (path / "best" / "model.zip", path / "model.zip"):
             if candidate.is_file():
                 return candidate, path
         raise PolicyLoadError(f"no model.zip in the run folder {str(path)!r}")
@@ -76,6 +77,9 @@ def _normalizer_for(model_file: Path):
 
 def load_policy(path: str | Path | None = None) -> TrainedPolicy:
     """Load a run folder or model file of ``train.py`` (default: the shipped pretrained policy).
+
+    A run folder gives its ``best/model.zip`` (best on the validation scenarios) if there is
+    one, else its final ``model.zip``.
 
     Raises :class:`PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """

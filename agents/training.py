@@ -110,11 +110,42 @@ def _algorithm_arguments(algorithm: type[BaseAlgorithm]) -> set[str]:
     return {name for name in names - internal if not name.startswith("_")}
 
 
+class LinearSchedule:
+    """SB3 schedule falling linearly from ``initial`` at the start to 0 at the end.
+
+    Written ``lin_<value>`` in a hyperparameter file, as in the RL Baselines3 Zoo.
+    """
+
+    def __init__(self, initial: float):
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"lin_{self.initial:g}"
+
+
+def parse_schedule(key: str, value: Any) -> Any:
+    """A number, or a ``lin_<value>`` string as a :class:`LinearSchedule` (no eval)."""
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            try:
+                return LinearSchedule(float(value[4:]))
+            except ValueError:
+                pass
+        raise HyperparameterError(f"{key} = {value!r}: allowed a number or 'lin_<number>'")
+    return value
+
+
 def model_arguments(algo: str, entry: dict[str, Any]) -> dict[str, Any]:
     """Keyword arguments for the algorithm's constructor from a validated entry."""
     import torch
 
     kwargs = {k: v for k, v in entry.items() if k not in RUN_KEYS}
+    for key in ("learning_rate", "clip_range"):
+        if key in kwargs:
+            kwargs[key] = parse_schedule(key, kwargs[key])
     policy_kwargs = dict(entry.get("policy_kwargs") or {})
     if "activation_fn" in policy_kwargs:
         policy_kwargs["activation_fn"] = {

@@ -3,13 +3,13 @@
 # Python strings (nothing here is evaluated). `activation_fn` is a name: tanh, relu, elu, leaky_relu.
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
-  n_timesteps: !!float 6e6
+  n_timesteps: !!float 10e6
   policy: MlpPolicy
   n_envs: 128
   n_steps: 128
   batch_size: 4096
   n_epochs: 10
-  learning_rate: !!float 3e-4
+  learning_rate: lin_2e-4
   gamma: 0.98
   gae_lambda: 0.92
   clip_range: 0.2

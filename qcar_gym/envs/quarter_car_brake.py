@@ -119,7 +119,7 @@ class QuarterCarBrakeEnv(gym.Env):
       observed) and t_ideal = v0/(μ_peak g).
 
     μ_peak is that of the starting surface at the static load. Both terms are in ``info`` as
-    ``reward_<name>``. An ideal stop scores about 0, a locked wheel about -4 (dry).
+    ``reward_<name>``. An ideal stop scores about 0, a locked wheel about -2.7 (dry).
 
     ## Starting State
     Static equilibrium on the road (computed numerically), vehicle speed v0, wheel rolling
@@ -150,7 +150,7 @@ class QuarterCarBrakeEnv(gym.Env):
       ``actuator_rate_limit`` [Nm/s] (default inf);
     * ``observation``: "full" or "sensors"; ``sensor_noise``: std, default 0;
     * ``stop_speed`` [m/s] ∈ (0, 1], default 1; ``max_episode_time`` [s], default 60;
-    * ``reward_distance_weight`` (1.0), ``reward_slip_weight`` (3.0, large enough that
+    * ``reward_distance_weight`` (1.0), ``reward_slip_weight`` (2.0, large enough that
       releasing a locked wheel pays at once even on ice, where spinning it up takes ~1 s);
     * ``params``: a :class:`QuarterCarParameters` for the car (default: MODEL.md's data);
     * ``render_mode``: None, "rgb_array" or "human".
@@ -180,7 +180,7 @@ class QuarterCarBrakeEnv(gym.Env):
         stop_speed: float = 1.0,
         max_episode_time: float = 60.0,
         reward_distance_weight: float = 1.0,
-        reward_slip_weight: float = 3.0,
+        reward_slip_weight: float = 2.0,
         params: QuarterCarParameters | None = None,
         render_mode: str | None = None,
     ):
