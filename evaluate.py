@@ -223,14 +223,23 @@ def _csv_bytes(rows: list[dict[str, Any]]) -> bytes:
     return buffer.getvalue().encode()
 
 
-def markdown_table(summary: list[dict[str, Any]], controllers: list[str]) -> str:
+def _ordered(summary, surfaces: list[str], controllers: list[str]):
+    """Rows in the order of the grid's surfaces and controllers."""
+    return sorted(
+        summary, key=lambda e: (surfaces.index(e["surface"]), controllers.index(e["controller"]))
+    )
+
+
+def markdown_table(
+    summary: list[dict[str, Any]], surfaces: list[str], controllers: list[str]
+) -> str:
     """Per surface: mean d/d_ideal, ε and time locked of each controller."""
     lines = [
         "| surface | controller | d / d_ideal | stopping distance [m] | ε | RMS λ error "
         "| locked [s] |",
         "|---|---|---|---|---|---|---|",
     ]
-    for entry in sorted(summary, key=lambda e: (e["surface"], controllers.index(e["controller"]))):
+    for entry in _ordered(summary, surfaces, controllers):
         lines.append(
             f"| {entry['surface']} | {LABELS[entry['controller']]} | {entry['distance_ratio']:.3f} "
             f"| {entry['stopping_distance']:.1f} | {entry['adhesion_utilisation']:.3f} "
@@ -239,12 +248,12 @@ def markdown_table(summary: list[dict[str, Any]], controllers: list[str]) -> str
     return "\n".join(lines) + "\n"
 
 
-def print_table(summary, controllers, r13h) -> None:
+def print_table(summary, surfaces, controllers, r13h) -> None:
     try:
         from rich.console import Console
         from rich.table import Table
     except ImportError:  # pragma: no cover - rich is a dependency
-        print(markdown_table(summary, controllers))
+        print(markdown_table(summary, surfaces, controllers))
         return
     table = Table(title="Emergency stops: mean per surface (d_ideal = v0²/(2 μ_peak g))")
     for column in (
@@ -257,7 +266,7 @@ def print_table(summary, controllers, r13h) -> None:
         "locked [s]",
     ):
         table.add_column(column, justify="right")
-    for entry in sorted(summary, key=lambda e: (e["surface"], controllers.index(e["controller"]))):
+    for entry in _ordered(summary, surfaces, controllers):
         table.add_row(
             entry["surface"],
             LABELS[entry["controller"]],
@@ -439,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
                 "mu_jump": jumps,
             }
     summary = aggregate(rows)
-    print_table(summary, grid["controllers"], r13h)
+    print_table(summary, grid["surfaces"], grid["controllers"], r13h)
     atomic_write_bytes(out / "episodes.csv", _csv_bytes(rows))
     atomic_write_bytes(out / "summary.csv", _csv_bytes(summary))
     atomic_write_bytes(
@@ -455,7 +464,9 @@ def main(argv: list[str] | None = None) -> int:
             indent=2,
         ).encode(),
     )
-    atomic_write_bytes(out / "summary.md", markdown_table(summary, grid["controllers"]).encode())
+    atomic_write_bytes(
+        out / "summary.md", markdown_table(summary, grid["surfaces"], grid["controllers"]).encode()
+    )
     atomic_write_bytes(out / "r13h.json", json.dumps(r13h, indent=2).encode())
     plot(rows, histories, grid["controllers"], grid["surfaces"], grid["speeds"], out)
     print(

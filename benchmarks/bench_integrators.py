@@ -10,7 +10,7 @@ Measures, after a warm-up that compiles (or loads from cache) every numba kernel
     signals) — with ratios to BDF and to the modified Euler and the real-time factor.
 
 Explicit Euler diverges at h = 2 ms; it is reported as "diverged at t = …" and also tried at
-h = 0.1 ms. Every number is the best of ``--repeat`` runs.
+h = 0.04 ms. Every number is the best of ``--repeat`` runs.
 
     python benchmarks/bench_integrators.py [--repeat N] [--h 0.002] [--json PATH]
 """
@@ -38,7 +38,9 @@ from qcar_gym.model import layout
 from qcar_gym.simulation import FIXED_STEP_METHODS, REFERENCE_METHOD
 
 DEFAULT_STEP = 0.002  # [s]
-EXPLICIT_FALLBACK_STEP = 1e-4  # [s] the step where explicit Euler should complete (MODEL.md §9)
+#: Explicit Euler's step for a complete run [s]: below 2ζ/ω ≈ 43 µs of the bush-z mode (236 Hz,
+#: ζ = 0.032); MODEL.md §9's 0.1 ms diverges (see README).
+EXPLICIT_FALLBACK_STEP = 4e-5
 #: Methods timed per step (the aliases "modified_euler" = joint form are not repeated).
 STEP_METHODS = ("modified_euler_joint", "modified_euler_split", "implicit_euler", "explicit_euler")
 BASELINE_METHOD = "modified_euler"
