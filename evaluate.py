@@ -31,8 +31,8 @@ import numpy as np
 import qcar_gym
 from agents import LockedWheel, OracleSlipController, RuleBasedABS, load_policy, run_episode
 from agents.policy import PolicyLoadError
-from agents.training import atomic_write_bytes
 from qcar_gym.envs import QuarterCarBrakeEnv
+from qcar_gym.files import atomic_write_bytes, save_figure
 from qcar_gym.metrics import (
     JUMP_SETTLE,
     JUMP_WINDOW,
@@ -343,9 +343,7 @@ def plot(rows, histories, controllers, surfaces, speeds, out: Path) -> None:
     fig.axes[0].legend(fontsize=8)
     fig.suptitle("Mean stopping distance per surface, speed and controller (roads averaged)")
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    atomic_write_bytes(out / "stopping_distance.png", buffer.getvalue())
+    save_figure(fig, out / "stopping_distance.png")
 
     fig = Figure(figsize=(15, 3.4 * len(surfaces)), dpi=100)
     FigureCanvasAgg(fig)
@@ -379,9 +377,7 @@ def plot(rows, histories, controllers, surfaces, speeds, out: Path) -> None:
             axes[1].legend(fontsize=8)
     fig.suptitle("One stop per surface (flat road): speeds, slip with λ*, brake torque")
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    atomic_write_bytes(out / "time_histories.png", buffer.getvalue())
+    save_figure(fig, out / "time_histories.png")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import inspect
 import io
-import json
 import os
 import pickle
 import platform
@@ -24,6 +23,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecNormalize
 
 import qcar_gym
+from qcar_gym.files import atomic_write_bytes, write_json
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3}
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -170,18 +170,6 @@ def normalize_arguments(entry: dict[str, Any]) -> dict[str, Any] | None:
 
 
 # --- atomic saving ----------------------------------------------------------------------------
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and a rename (never a half-written file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def save_model(model: BaseAlgorithm, path: str | os.PathLike) -> None:
     """Save an SB3 model atomically to ``path`` (a .zip)."""
     buffer = io.BytesIO()
@@ -195,7 +183,8 @@ def save_normalizer(normalizer: VecNormalize, path: str | os.PathLike) -> None:
 
 
 def save_json(path: str | os.PathLike, data: Any) -> None:
-    atomic_write_bytes(path, json.dumps(data, indent=2, default=str).encode())
+    """A run's JSON record, atomically (values JSON does not know are written as strings)."""
+    write_json(path, data, default=str)
 
 
 class AtomicCheckpointCallback(CheckpointCallback):

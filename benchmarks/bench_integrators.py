@@ -19,11 +19,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import platform
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -33,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from qcar_gym import SimulationDivergedError, scenarios, simulate
+from qcar_gym.files import write_json
 from qcar_gym.integrators.fixed_step import STATUS_OK, integrate
 from qcar_gym.model import layout
 from qcar_gym.simulation import FIXED_STEP_METHODS, REFERENCE_METHOD
@@ -189,28 +188,6 @@ def _ratio(value: float | None) -> str:
     return "—" if value is None else f"{value:.4g}"
 
 
-def _default_file_mode() -> int:
-    """Permission bits a plain ``open()`` would give a new file (mkstemp uses 0o600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def write_json_atomic(path: Path, data: object) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=2, ensure_ascii=False)
-            handle.write("\n")
-        os.chmod(tmp_name, _default_file_mode())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print its tables; return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -295,7 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
 
     if args.json is not None:
-        write_json_atomic(
+        write_json(
             args.json,
             {
                 "machine": machine,

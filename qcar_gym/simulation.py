@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from qcar_gym.errors import SimulationDivergedError
+from qcar_gym.grid import whole_multiple
 from qcar_gym.integrators.fixed_step import (
     EXPLICIT_EULER,
     IMPLICIT_EULER,
@@ -61,11 +62,10 @@ def _all_signals(params, road, states, drive, brake, out):
 def _check_step(h: float, t_end: float) -> int:
     if isinstance(h, bool) or not isinstance(h, numbers.Real) or not math.isfinite(h) or h <= 0:
         raise ValueError(f"step size h = {h!r} s must be a positive finite number")
-    steps = t_end / h
-    n = round(steps)
-    if n < 1 or abs(steps - n) > 1e-9 * max(1.0, steps):
+    n = whole_multiple(t_end, h)
+    if n is None or n < 1:
         raise ValueError(
-            f"t_end = {t_end} s is not a whole multiple of h = {h} s ({steps:.6g} steps); "
+            f"t_end = {t_end} s is not a whole multiple of h = {h} s ({t_end / h:.6g} steps); "
             "choose h so that t_end / h is an integer"
         )
     return n

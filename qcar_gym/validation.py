@@ -27,11 +27,8 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
-import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +38,7 @@ import numpy as np
 
 from qcar_gym import scenarios
 from qcar_gym.errors import SimulationDivergedError
+from qcar_gym.files import save_figure, write_json
 from qcar_gym.model.road import road_profile
 from qcar_gym.simulation import FIXED_STEP_METHODS, REFERENCE_METHOD, Trajectory, simulate
 
@@ -228,41 +226,6 @@ def convergence_orders(
 # --- output helpers --------------------------------------------------------------------------
 
 
-def _default_file_mode() -> int:
-    """Permission bits a plain ``open()`` would give a new file (mkstemp uses 0o600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=2, ensure_ascii=False, allow_nan=False)
-            handle.write("\n")
-        os.chmod(tmp_name, _default_file_mode())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
-def _save_figure_atomic(figure: Any, path: Path) -> None:
-    """Save a matplotlib figure as PNG to ``path`` via a temporary file and ``os.replace``."""
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        figure.savefig(tmp_name, dpi=DPI, format="png")
-        os.chmod(tmp_name, _default_file_mode())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
 def _new_figure(width_in: float, height_in: float) -> Any:
     """A matplotlib Figure on the Agg canvas, without touching pyplot's global state."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -394,7 +357,7 @@ def plot_fig10(path: Path, scenario: scenarios.Scenario, trial: Trajectory) -> N
     torque_axis.grid(alpha=0.3)
     torque_axis.legend(loc="upper left")
     figure.suptitle("Rill (2006) Fig. 10: road profile and torques of the reference manoeuvre")
-    _save_figure_atomic(figure, path)
+    save_figure(figure, path, dpi=DPI)
 
 
 def plot_fig11(path: Path, trial: Trajectory, reference: Trajectory) -> None:
@@ -448,7 +411,7 @@ def plot_fig11(path: Path, trial: Trajectory, reference: Trajectory) -> None:
         f"Rill (2006) Fig. 11: simulation results, {trial_label} vs BDF ('Gear') reference"
         " — green: drive torque on, red: brake on"
     )
-    _save_figure_atomic(figure, path)
+    save_figure(figure, path, dpi=DPI)
 
 
 def plot_fig12(
@@ -489,7 +452,7 @@ def plot_fig12(
     axis.legend(loc="lower left")
     axis.set_title("flat road; dotted: start position; green/red band: drive/brake on", fontsize=10)
     figure.suptitle("Rill (2006) Fig. 12: damper displacement with and without dry friction")
-    _save_figure_atomic(figure, path)
+    save_figure(figure, path, dpi=DPI)
 
 
 def plot_convergence(
@@ -526,7 +489,7 @@ def plot_convergence(
     figure.legend(*axis.get_legend_handles_labels(), fontsize=9, loc="outside right upper")
     axis.set_title("errors against the BDF reference on the same time grid", fontsize=10)
     figure.suptitle(f"Convergence of {method.replace('_', ' ')} on the Fig. 10-11 manoeuvre")
-    _save_figure_atomic(figure, path)
+    save_figure(figure, path, dpi=DPI)
 
 
 # --- the study -------------------------------------------------------------------------------
@@ -660,7 +623,7 @@ def run_study(
     plot_fig11(out_dir / PNG_NAMES[1], trial, reference)
     plot_fig12(out_dir / PNG_NAMES[2], fig12_friction, fig12_frictionless, fig12_reference)
     plot_convergence(out_dir / PNG_NAMES[3], method, steps, errors_by_level)
-    write_json_atomic(out_dir / SUMMARY_NAME, summary)
+    write_json(out_dir / SUMMARY_NAME, summary, allow_nan=False)
     return summary
 
 

@@ -23,6 +23,7 @@ from qcar_gym.envs.episode import (
     parse_v0,
 )
 from qcar_gym.errors import SimulationDivergedError
+from qcar_gym.grid import whole_multiple
 from qcar_gym.model import layout as L
 from qcar_gym.model.parameters import QuarterCarParameters
 from qcar_gym.model.quarter_car import free_rolling, static_equilibrium
@@ -39,9 +40,8 @@ def control_substeps(control_period: float, physics_step: float = PHYSICS_STEP) 
     """Physics steps per control period; ``ValueError`` unless a whole multiple of the step."""
     if not isinstance(control_period, (int, float)) or not math.isfinite(control_period):
         raise ValueError(f"control_period = {control_period!r} s must be a finite number")
-    ratio = control_period / physics_step
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+    n = whole_multiple(control_period, physics_step)
+    if n is None or n < 1:
         raise ValueError(
             f"control_period = {control_period!r} s must be a whole multiple (1, 2, 3, ...) of the "
             f"{physics_step} s physics step"

@@ -7,7 +7,16 @@ spring and damper top-mount elements (MODEL.md §3).
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
+
+
+@njit(cache=True)
+def _is_rebound(value: float) -> bool:
+    """Rebound side of the damper: positive, or +0.0 (the same rule for speed and force, so
+    that a force that underflows to a signed zero speed stays on its side)."""
+    return value > 0.0 or (value == 0.0 and math.copysign(1.0, value) > 0.0)
 
 
 @njit(cache=True)
@@ -48,7 +57,7 @@ def bilinear_damper(
     Rebound and compression each have a low-speed rate up to ``knee_speed`` and a high-speed rate
     beyond (MODEL.md §3).
     """
-    if speed >= 0.0:
+    if _is_rebound(speed):
         if speed <= knee_speed:
             return rebound_low * speed, rebound_low
         return rebound_low * knee_speed + rebound_high * (speed - knee_speed), rebound_high
@@ -67,7 +76,7 @@ def bilinear_damper_inverse(
     knee_speed: float,
 ) -> tuple[float, float]:
     """Speed v = F_D⁻¹(F) [m/s] of :func:`bilinear_damper` and its slope dv/dF [m/(N s)]."""
-    if force >= 0.0:
+    if _is_rebound(force):
         knee_force = rebound_low * knee_speed
         if force <= knee_force:
             return force / rebound_low, 1.0 / rebound_low

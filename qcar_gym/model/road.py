@@ -42,6 +42,8 @@ import numpy as np
 import scipy.fft
 from numba import njit
 
+from qcar_gym.grid import whole_multiple
+
 __all__ = [
     "ISO8608_CLASSES",
     "ISO8608_N0",
@@ -199,8 +201,8 @@ def iso8608_road(
     if length <= 0.0:
         raise ValueError(f"length = {length!r} m must be > 0")
     ratio = length / dx
-    n = round(ratio)
-    if n < 2 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+    n = whole_multiple(length, dx)
+    if n is None or n < 2:
         raise ValueError(
             f"length = {length!r} m must be an integer multiple (>= 2) of dx = {dx!r} m, "
             f"length/dx = {ratio!r}"
