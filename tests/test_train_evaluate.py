@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -220,3 +221,26 @@ def test_off_policy_algorithms_train(tmp_path, algo):
     assert code == 0 and (out / "model.zip").is_file()
     policy = load_policy(out)
     assert policy.config["algo"] == algo
+
+
+def test_shipped_policy_beats_the_locked_wheel_and_stays_near_the_ideal(tmp_path):
+    """The shipped policy on a slice of evaluate's grid (the full grid: README, evaluate.py)."""
+    out = tmp_path / "shipped"
+    grid = ["--speeds", "80,130", "--roads", "flat,iso_b", "--episodes", "1"]
+    assert (
+        evaluate.main([*grid, "--controllers", "policy,locked", "--out", str(out), "--no-progress"])
+        == 0
+    )
+    rows = list(csv.DictReader((out / "episodes.csv").open()))
+    cells: dict = {}
+    for row in rows:
+        key = (row["surface"], row["v0_kmh"], row["road"])
+        cells.setdefault(key, {})[row["controller"]] = float(row["stopping_distance"])
+    assert len(cells) == 16
+    for key, distances in cells.items():
+        assert distances["policy"] < distances["locked"], key
+    ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy"]
+    assert np.mean(ratios) <= 1.10, ratios
+    r13h = json.loads((out / "r13h.json").read_text())["policy"]
+    assert all(e >= 0.80 for e in r13h["epsilon"].values()), r13h["epsilon"]
+    assert r13h["mu_jump"]["high_to_low"]["pass"] is True
