@@ -35,6 +35,7 @@ from qcar_gym.files import write_json
 from qcar_gym.integrators.fixed_step import STATUS_OK, integrate
 from qcar_gym.model import layout
 from qcar_gym.simulation import FIXED_STEP_METHODS, REFERENCE_METHOD
+from qcar_gym.tables import plain_table
 
 DEFAULT_STEP = 0.002  # [s]
 #: Explicit Euler's step for a complete run [s]: below 2ζ/ω ≈ 43 µs of the bush-z mode (236 Hz,
@@ -168,20 +169,7 @@ def add_ratios(runs: list[RunTiming], t_end: float) -> None:
 
 def print_table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
     """Print an aligned plain-text table (first column left, the others right)."""
-    widths = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(columns)]
-
-    def fmt(cells: Sequence[str]) -> str:
-        return "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-        )
-
-    print(title)
-    print(fmt(columns))
-    print("  ".join("-" * w for w in widths))
-    for row in rows:
-        print(fmt(row))
-    print()
+    print(plain_table(title, columns, rows))
 
 
 def _ratio(value: float | None) -> str:

@@ -41,6 +41,7 @@ from qcar_gym.errors import SimulationDivergedError
 from qcar_gym.files import save_figure, write_json
 from qcar_gym.model.road import road_profile
 from qcar_gym.simulation import FIXED_STEP_METHODS, REFERENCE_METHOD, Trajectory, simulate
+from qcar_gym.tables import plain_table
 
 try:  # rich is a declared dependency, but the study must also work in a bare terminal
     from rich.console import Console
@@ -268,20 +269,7 @@ class Reporter:
                 table.add_row(*(escape(cell) for cell in row))
             self.console.print(table)
             return
-        widths = [max(len(str(c)), *(len(r[i]) for r in rows)) for i, c in enumerate(columns)]
-
-        def fmt(cells: Sequence[str]) -> str:
-            return "  ".join(
-                c.ljust(w) if i == 0 else c.rjust(w)
-                for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-            )
-
-        print(title)
-        print(fmt(columns))
-        print("  ".join("-" * w for w in widths))
-        for row in rows:
-            print(fmt(row))
-        print()
+        print(plain_table(title, columns, rows))
 
 
 def _run_with_progress(
