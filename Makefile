@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 # The main job: a short PPO training run, then the evaluation of the shipped policy and the
 # baselines on the default grid (table in the terminal, files and plots in runs/evaluate).
 demo: $(STAMP)
-	$(PY) train.py --timesteps 300000 --out runs/demo
+	$(PY) train.py --timesteps 300000 --eval-freq 100000 --checkpoint-freq 100000 --out runs/demo
 	$(PY) evaluate.py --out runs/evaluate
 
 test: $(STAMP)

@@ -117,6 +117,8 @@ def validate(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError(f"unknown road {name!r}; allowed: ['flat', 'iso_a', 'iso_b']")
     if args.episodes < 1:
         raise ValueError(f"--episodes {args.episodes} must be at least 1")
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed} must be a non-negative integer")
     if not (controllers and surfaces and speeds and roads):
         raise ValueError("controllers, surfaces, speeds and roads must each name at least one")
     return {"controllers": controllers, "surfaces": surfaces, "speeds": speeds, "roads": roads}
@@ -127,6 +129,7 @@ def build_controllers(names: list[str], model_path: str | None) -> list[Controll
     for name in names:
         if name == "policy":
             policy = load_policy(model_path)
+            LABELS["policy"] = f"{policy.config.get('algo', 'ppo').upper()} policy"
             controllers.append(Controller(name, dict(policy.env_kwargs), lambda env, p=policy: p))
         elif name == "locked":
             controllers.append(Controller(name, {}, LockedWheel))

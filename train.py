@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import sys
 import time
 from datetime import UTC, datetime
@@ -48,7 +49,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description="Train an ABS policy on QuarterCarBrake-v0 (Stable-Baselines3).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("--algo", choices=sorted(ALGORITHMS), default="ppo", help="algorithm")
+    parser.add_argument(
+        "--algo", choices=sorted(ALGORITHMS), help="algorithm (default: ppo, or the resumed run's)"
+    )
     parser.add_argument(
         "--timesteps", type=float, help="total env steps (default: n_timesteps of the YAML)"
     )
@@ -121,35 +124,54 @@ def build_envs(env_kwargs, n_envs, seed, normalize, resume_normalizer=None):
     return venv, eval_env
 
 
-def _resume_files(resume: str) -> tuple[Path, Path | None]:
-    path = Path(resume)
-    if path.is_dir():
-        model = path / "model.zip"
-        normalizer = path / "vecnormalize.pkl"
+def _resume_files(resume: str) -> tuple[Path, Path | None, dict[str, Any]]:
+    """(model, normaliser or None, the run's config) of a run folder or a checkpoint."""
+    from agents.policy import _resolve, checkpoint_normalizer
+
+    path = Path(resume).expanduser()
+    if path.is_dir() and (path / "model.zip").is_file():
+        model, folder = path / "model.zip", path  # a run folder resumes from its final model
     else:
-        model = path
-        name = path.name
-        if name.endswith("_steps.zip"):
-            prefix, steps = name[: -len("_steps.zip")].rsplit("_", 1)
-            normalizer = path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
-        else:
-            normalizer = path.with_name("vecnormalize.pkl")
-    if not model.is_file():
-        raise FileNotFoundError(f"--resume {resume!r}: no model file {str(model)!r}")
-    return model, normalizer if normalizer.is_file() else None
+        try:
+            model, folder = _resolve(path)
+        except ValueError as error:
+            raise FileNotFoundError(f"--resume {resume!r}: {error}") from None
+    normalizer = checkpoint_normalizer(model)
+    config_file = folder / "config.json"
+    config = json.loads(config_file.read_text()) if config_file.is_file() else {}
+    return model, normalizer if normalizer.is_file() else None, config
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     torch.set_num_threads(max(args.threads, 1))
+    for name in ("n_envs", "timesteps"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            print(
+                f"error: --{name.replace('_', '-')} {value:g} must be at least 1", file=sys.stderr
+            )
+            return 2
+    try:
+        resume = _resume_files(args.resume) if args.resume else None
+    except (ValueError, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    resumed_config = resume[2] if resume else {}
+    args.algo = args.algo or resumed_config.get("algo", "ppo")
     try:
         entry = load_hyperparams(args.algo, args.hyperparams)
     except HyperparameterError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    if resumed_config.get("env_kwargs"):  # the resumed run's env, unless overridden below
+        entry = {
+            **entry,
+            "env_kwargs": {**(entry.get("env_kwargs") or {}), **resumed_config["env_kwargs"]},
+        }
     out = Path(args.out or f"runs/{args.algo}")
-    n_envs = int(args.n_envs or entry.get("n_envs", 64))
-    timesteps = int(args.timesteps or entry.get("n_timesteps", 1_000_000))
+    n_envs = int(args.n_envs if args.n_envs is not None else entry.get("n_envs", 64))
+    timesteps = int(args.timesteps if args.timesteps is not None else entry.get("n_timesteps", 1e6))
     env_kwargs = env_arguments(args, entry)
     normalize = normalize_arguments(entry)
     if normalize is not None:
@@ -165,11 +187,10 @@ def main(argv: list[str] | None = None) -> int:
             )
             model_kwargs["batch_size"] = buffer
     try:
-        resume = _resume_files(args.resume) if args.resume else None
         venv, eval_env = build_envs(
             env_kwargs, n_envs, args.seed, normalize, resume[1] if resume else None
         )
-    except (ValueError, FileNotFoundError) as error:
+    except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     tensorboard = str(out / "tb") if importlib.util.find_spec("tensorboard") else None

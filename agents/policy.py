@@ -43,36 +43,46 @@ class TrainedPolicy:
         return f"TrainedPolicy({str(self.path)!r}, algo={self.config.get('algo')!r})"
 
 
+def _run_folder(model_file: Path) -> Path:
+    """The run folder of a model file (``best/`` and ``checkpoints/`` sit inside it)."""
+    parent = model_file.parent
+    return parent.parent if parent.name in ("best", "checkpoints") else parent
+
+
 def _resolve(path: str | Path | None) -> tuple[Path, Path]:
-    """(model zip, run folder) for a run folder or a model file."""
-    path = Path(path) if path is not None else PRETRAINED_DIR
+    """(model zip, run folder) for a run folder, its ``best/`` folder or a model file."""
+    path = Path(path).expanduser() if path is not None else PRETRAINED_DIR
     if path.is_dir():
-        # the EvalCallback's best model on the validation scenarios, else the final one
         for candidate in (path / "best" / "model.zip", path / "model.zip"):
+            # the EvalCallback's best model on the validation scenarios, else the final one
             if candidate.is_file():
-                return candidate, path
+                return candidate, _run_folder(candidate)
         raise PolicyLoadError(f"no model.zip in the run folder {str(path)!r}")
     if path.is_file():
-        folder = path.parent.parent if path.parent.name in ("best", "checkpoints") else path.parent
-        return path, folder
+        return path, _run_folder(path)
     raise PolicyLoadError(f"model path {str(path)!r} does not exist")
+
+
+def checkpoint_normalizer(model_file: Path) -> Path:
+    """Where ``train.py`` keeps the normaliser saved with ``model_file``."""
+    name = model_file.name
+    if name.endswith("_steps.zip"):  # a checkpoint: <prefix>_<n>_steps.zip
+        parts = name[: -len("_steps.zip")].rsplit("_", 1)
+        if len(parts) == 2 and parts[1].isdigit():
+            return model_file.with_name(f"{parts[0]}_vecnormalize_{parts[1]}_steps.pkl")
+    return model_file.with_name("vecnormalize.pkl")
 
 
 def _normalizer_for(model_file: Path):
     """The VecNormalize statistics saved next to ``model_file`` (None if there are none)."""
-    name = model_file.name
-    if name.endswith("_steps.zip"):  # a checkpoint: <prefix>_<n>_steps.zip
-        prefix, steps = name[: -len("_steps.zip")].rsplit("_", 1)
-        candidate = model_file.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
-    else:
-        candidate = model_file.with_name("vecnormalize.pkl")
+    candidate = checkpoint_normalizer(model_file)
     if not candidate.is_file():
         return None
     try:
         with open(candidate, "rb") as f:
             return pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError) as error:
-        raise PolicyLoadError(f"normaliser {str(candidate)!r} is corrupt: {error}") from None
+    except Exception as error:  # any unpickling failure: corrupt or from other library versions
+        raise PolicyLoadError(f"normaliser {str(candidate)!r} cannot be loaded: {error}") from None
 
 
 def load_policy(path: str | Path | None = None) -> TrainedPolicy:

@@ -75,6 +75,21 @@ def test_load_policy_predicts_on_raw_observations(tiny_run):
     assert checkpoint.normalizer is not None
 
 
+def test_load_policy_from_the_best_folder_keeps_the_run_config(tiny_run):
+    policy = load_policy(tiny_run / "best")
+    assert policy.path == tiny_run / "best" / "model.zip"
+    assert policy.env_kwargs == {"control_period": 0.01} and policy.config["algo"] == "ppo"
+    assert policy.normalizer is not None
+
+
+@pytest.mark.parametrize("option", ["--n-envs", "--timesteps"])
+def test_train_rejects_non_positive_counts(tmp_path, option, capsys):
+    out = tmp_path / "run"
+    assert train.main([option, "0", "--out", str(out)]) == 2
+    assert "must be at least 1" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_evaluate_writes_every_output(tiny_run, tmp_path):
     out = tmp_path / "eval"
     code = evaluate.main(
@@ -121,6 +136,7 @@ def _run_script(*args: str) -> subprocess.CompletedProcess:
         (["--speeds", "fast"], "must be numbers"),
         (["--speeds", "-5"], "outside the allowed range"),
         (["--episodes", "0"], "at least 1"),
+        (["--seed", "-1"], "non-negative"),
     ],
 )
 def test_evaluate_rejects_bad_arguments_and_writes_nothing(tmp_path, arguments, message, capsys):

@@ -239,6 +239,12 @@ class QuarterCarBrakeEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.settings = self.settings.updated(options)
+        if self.settings.v0[1] > 1.1 * self.config[K.K_SPEED_SCALE]:
+            gym.logger.warn(
+                f"v0 up to {self.settings.v0[1]:.1f} m/s exceeds 1.1 × the speed scale "
+                f"{self.config[K.K_SPEED_SCALE]:.1f} m/s of this env (its constructor's v0): the "
+                "speed observations clip at 1.1 until the car slows down"
+            )
         self.episode = draw_episode(self.np_random, self.settings)
         self._arrays = episode_arrays(self.episode, self.base_params)
         a = self._arrays
