@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from qcar_gym.model.parameters import GRAVITY, QuarterCarParameters, surface_friction
+from qcar_gym.model.parameters import GRAVITY, MU_RANGE, QuarterCarParameters, surface_friction
 from qcar_gym.model.quarter_car import free_rolling, static_equilibrium
 from qcar_gym.model.road import flat_road, iso8608_road
 from qcar_gym.model.tire import friction_coefficients
@@ -25,8 +25,17 @@ ENV_ROADS = ("flat", "iso_a", "iso_b")
 #: Length and sampling of an episode's ISO road [m]; periodic, so any stop fits [J].
 ROAD_LENGTH = 1024.0
 ROAD_DX = 0.05
-#: Range of μ_n drawn for ``surface="random"`` (ice to dry) [J].
+#: Range of μ_n drawn for ``surface="random"`` (ice to dry), uniformly [J].
 RANDOM_MU_RANGE = (0.1, 1.0)
+#: Range of μ_n drawn for ``surface="random_wide"``: every μ_n the env accepts, log-uniformly, so
+#: that each factor of friction gets the same share (a third of the episodes have μ_n < 0.15,
+#: ice-like, against 6 % under ``"random"``) [J].
+WIDE_MU_RANGE = MU_RANGE
+#: The random surfaces: μ_n as a function of a uniform draw u ∈ [0, 1).
+RANDOM_SURFACES: dict[str, Callable[[float], float]] = {
+    "random": lambda u: RANDOM_MU_RANGE[0] + (RANDOM_MU_RANGE[1] - RANDOM_MU_RANGE[0]) * u,
+    "random_wide": lambda u: WIDE_MU_RANGE[0] * (WIDE_MU_RANGE[1] / WIDE_MU_RANGE[0]) ** u,
+}
 #: Range of v0 drawn by default, 40-130 km/h [m/s].
 DEFAULT_V0_RANGE = (40.0 / 3.6, 130.0 / 3.6)
 #: Largest v0 the env accepts [m/s] (200 km/h).
@@ -72,13 +81,17 @@ def check_v0(settings: EpisodeSettings, stop_speed: float) -> None:
 
 
 def parse_surface(surface: Any) -> str | float:
-    """'random', a surface name or a μ_n number; ``ValueError`` listing what is allowed."""
-    if isinstance(surface, str) and surface == "random":
+    """A random surface, a surface name or a μ_n number; ``ValueError`` listing what is
+    allowed."""
+    if isinstance(surface, str) and surface in RANDOM_SURFACES:
         return surface
     try:
         surface_friction(surface)
     except ValueError as error:
-        raise ValueError(f"{error}; or 'random' (μ_n uniform in {RANDOM_MU_RANGE})") from None
+        raise ValueError(
+            f"{error}; or 'random' (μ_n uniform in {RANDOM_MU_RANGE}) or 'random_wide' "
+            f"(μ_n log-uniform in {WIDE_MU_RANGE})"
+        ) from None
     return surface
 
 
@@ -175,10 +188,11 @@ def draw_episode(rng: np.random.Generator, settings: EpisodeSettings) -> Episode
     """Draw an episode from ``settings`` with ``rng`` (the env's ``np_random``), always 4 draws."""
     v_low, v_high = settings.v0
     v0 = float(rng.uniform(v_low, v_high))
-    mu_draw = float(rng.uniform(*RANDOM_MU_RANGE))
+    unit = float(rng.random())
     road_seed = int(rng.integers(0, 2**31 - 1))
     noise_seed = int(rng.integers(0, 2**52))
-    mu = mu_draw if settings.surface == "random" else surface_friction(settings.surface)
+    draw = RANDOM_SURFACES.get(settings.surface) if isinstance(settings.surface, str) else None
+    mu = draw(unit) if draw is not None else surface_friction(settings.surface)
     if settings.road_seed is not None:
         road_seed = settings.road_seed
     elif settings.road_pool is not None:

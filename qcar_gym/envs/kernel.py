@@ -55,6 +55,7 @@ K_STOP_SPEED = S.CONFIG_INDEX["stop_speed"]
 K_MAX_TIME = S.CONFIG_INDEX["max_episode_time"]
 K_W_DISTANCE = S.CONFIG_INDEX["reward_distance_weight"]
 K_W_SLIP = S.CONFIG_INDEX["reward_slip_weight"]
+K_PER_SECOND = S.CONFIG_INDEX["reward_per_second"]
 K_NOISE = S.CONFIG_INDEX["sensor_noise"]
 K_SPEED_SCALE = S.CONFIG_INDEX["speed_scale"]
 K_WHEEL_RADIUS = S.CONFIG_INDEX["wheel_radius"]
@@ -252,6 +253,9 @@ def control_step(
     travelled = x[L.X_CHASSIS_X] - start_distance
     reward_distance = -config[K_W_DISTANCE] * (travelled - ideal_distance) / car[C_D_IDEAL]
     reward_slip = -config[K_W_SLIP] * slip_error / car[C_T_IDEAL]
+    if config[K_PER_SECOND] != 0.0:  # reward_normalization="time": the same weight per second
+        reward_distance *= car[C_T_IDEAL]
+        reward_slip *= car[C_T_IDEAL]
     truncated = (not terminated) and car[C_TIME] >= config[K_MAX_TIME] - 0.5 * h
     observe(car, config, obs)
     return reward_distance, reward_slip, terminated, truncated

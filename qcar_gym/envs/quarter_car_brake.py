@@ -37,10 +37,13 @@ class QuarterCarBrakeEnv(gym.Env):
     d_ideal = v0²/(2 μ_peak g), about 25 % shorter on the base tire.
 
     ## Action Space
-    ``Box(-1, 1, (1,), float32)``: the commanded T_B^mx, mapped linearly to [0, T_max]
-    (a = -1: brake released, a = +1: T_max). Values outside are clipped; NaN/inf or a wrong shape
-    raise ``ValueError``. With ``actuator_time_constant > 0`` the command passes through a
-    first-order lag with a rate limit (a hydraulic actuator).
+    ``Box(-1, 1, (1,), float32)``: the commanded T_B^mx ∈ [0, T_max] (a = -1: brake released,
+    a = +1: T_max), with u = (a + 1)/2 mapped linearly, T_B^mx = u T_max (default), or with
+    ``action_mapping="log"`` as T_B^mx = ((1 + S)^u - 1)/S · T_max, S = 200, so that a step of
+    the action changes the torque by a fixed fraction of itself on every surface. Values outside
+    are clipped; NaN/inf or a wrong shape raise ``ValueError``. With
+    ``actuator_time_constant > 0`` the command passes through a first-order lag with a rate
+    limit (a hydraulic actuator).
 
     ## Observation Space
     ``Box(float32)``; values are clipped into the bounds (which therefore always hold).
@@ -83,6 +86,11 @@ class QuarterCarBrakeEnv(gym.Env):
       at the friction peak for the current surface and wheel load (known to the simulator, not
       observed) and t_ideal = v0/(μ_peak g).
 
+    With ``reward_normalization="time"`` both terms are multiplied by t_ideal / (1 s): every
+    second of braking then weighs the same on every surface (with the default ``"episode"``
+    a second on ice, where t_ideal is ten times longer, weighs a tenth of one on dry asphalt),
+    and a return is the episode one times t_ideal.
+
     μ_peak is that of the starting surface at the static load. Both terms are in ``info`` as
     ``reward_<name>``. An ideal stop scores about 0, a locked wheel about -2.7 (dry).
 
@@ -107,8 +115,9 @@ class QuarterCarBrakeEnv(gym.Env):
     ``gymnasium.make("QuarterCarBrake-v0", **kwargs)`` with
 
     * ``v0``: speed [m/s] or (low, high) range, default 40-130 km/h; above ``stop_speed``;
-    * ``surface``: "dry", "wet", "snow", "ice", a number μ_n ∈ [0.05, 1.5], or "random"
-      (default; μ_n uniform in [0.1, 1.0]);
+    * ``surface``: "dry", "wet", "snow", "ice", a number μ_n ∈ [0.05, 1.5], "random"
+      (default; μ_n uniform in [0.1, 1.0]) or "random_wide" (μ_n log-uniform in [0.05, 1.5],
+      every surface the env accepts, a third of the episodes ice-like);
     * ``road``: "flat", "iso_a" (default, ISO 8608 class A, a new seed per episode), "iso_b";
       ``road_seed`` fixes the seed; ``road_pool`` (default None) draws the seeds from
       range(road_pool) instead, so that the episodes of a large batch share that many road
@@ -117,13 +126,15 @@ class QuarterCarBrakeEnv(gym.Env):
       surface (UN R13-H high→low and low→high tests), default None;
     * ``control_period``: a whole multiple of 0.002 s (default 0.002), at most
       ``max_episode_time``;
-    * ``brake_torque_max``: T_max [Nm], default 2000;
+    * ``brake_torque_max``: T_max [Nm], default 2000; ``action_mapping``: "linear" (default)
+      or "log" (see Action Space);
     * ``actuator_time_constant`` [s] (default 0 = ideal actuator) and
       ``actuator_rate_limit`` [Nm/s] (default inf);
     * ``observation``: "full" or "sensors"; ``sensor_noise``: std, default 0;
     * ``stop_speed`` [m/s] ∈ [0.05, 1], default 1; ``max_episode_time`` [s], default 60;
     * ``reward_distance_weight`` (1.0), ``reward_slip_weight`` (2.0, large enough that
       releasing a locked wheel pays at once even on ice, where spinning it up takes ~1 s);
+      ``reward_normalization``: "episode" (default) or "time" (see Rewards);
     * ``params``: a :class:`QuarterCarParameters` for the car (default: docs/model.md's data);
     * ``render_mode``: None, "rgb_array" or "human".
 
@@ -158,6 +169,8 @@ class QuarterCarBrakeEnv(gym.Env):
         params: QuarterCarParameters | None = DEFAULTS["params"],
         render_mode: str | None = None,
         road_pool: int | None = DEFAULTS["road_pool"],
+        action_mapping: str = DEFAULTS["action_mapping"],
+        reward_normalization: str = DEFAULTS["reward_normalization"],
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -264,7 +277,7 @@ class QuarterCarBrakeEnv(gym.Env):
             raise RuntimeError(
                 "step() called after the episode ended (terminated or truncated); call reset()"
             )
-        command = action_to_command(action)
+        command = action_to_command(action, self.setup.action_mapping)
         a = self._arrays
         r_distance, r_slip, terminated, truncated = K.control_step(
             a.params, a.road, self.car, self.config, command, self._obs, self._work

@@ -68,6 +68,8 @@ ARGUMENTS: tuple[Argument, ...] = (
     Argument("reward_slip_weight", 2.0, "w_s of the slip reward"),
     Argument("params", None, "a QuarterCarParameters; None: the default car"),
     Argument("road_pool", None, "None, or draw ISO road seeds from range(road_pool)"),
+    Argument("action_mapping", "linear", "'linear' or 'log': the brake torque of an action"),
+    Argument("reward_normalization", "episode", "'episode' or 'time': the scale of the rewards"),
 )
 DEFAULTS: dict[str, Any] = {a.name: a.default for a in ARGUMENTS}
 
@@ -115,6 +117,28 @@ def _observation(name: str, value: Any) -> str:
     return str(value)
 
 
+#: The span of the ``"log"`` action mapping: T(+1) / T(0) - 1 ... see :func:`command_of`.
+LOG_MAPPING_SPAN = 200.0
+#: How an action a ∈ [-1, 1] becomes the brake command T_B^mx / T_max ∈ [0, 1].
+ACTION_MAPPINGS = ("linear", "log")
+
+
+#: How the reward terms are scaled: per episode (returns O(1) on every surface) or per time.
+REWARD_NORMALIZATIONS = ("episode", "time")
+
+
+def _reward_normalization(name: str, value: Any) -> str:
+    if not isinstance(value, str) or value not in REWARD_NORMALIZATIONS:
+        raise ValueError(f"{name} = {value!r}; allowed: {list(REWARD_NORMALIZATIONS)}")
+    return value
+
+
+def _action_mapping(name: str, value: Any) -> str:
+    if not isinstance(value, str) or value not in ACTION_MAPPINGS:
+        raise ValueError(f"{name} = {value!r}; allowed: {list(ACTION_MAPPINGS)}")
+    return value
+
+
 def _params(name: str, value: Any) -> QuarterCarParameters:
     if value is None:
         return QuarterCarParameters()
@@ -138,6 +162,8 @@ _VALIDATORS: dict[str, Callable[[str, Any], Any]] = {
     "reward_distance_weight": _non_negative,
     "reward_slip_weight": _non_negative,
     "params": _params,
+    "action_mapping": _action_mapping,
+    "reward_normalization": _reward_normalization,
 }
 assert set(_VALIDATORS) | set(RESET_OPTIONS) | {"road_pool"} == set(DEFAULTS)
 
@@ -219,6 +245,7 @@ class EnvSetup:
                 "max_episode_time": args["max_episode_time"],
                 "reward_distance_weight": args["reward_distance_weight"],
                 "reward_slip_weight": args["reward_slip_weight"],
+                "reward_per_second": float(args["reward_normalization"] == "time"),
                 "sensor_noise": args["sensor_noise"],
                 "speed_scale": settings.v0[1],
                 "wheel_radius": radius,
@@ -245,14 +272,44 @@ class EnvSetup:
     def observation_space(self) -> Any:
         return self.layout.space()
 
+    @property
+    def action_mapping(self) -> str:
+        """``"linear"`` or ``"log"``: how an action becomes the brake command."""
+        return str(self.arguments["action_mapping"])
+
     def action_space(self) -> Any:
-        """``Box(-1, 1, (1,), float32)``: the brake command, a ↦ T_B^mx = (a + 1)/2 · T_max."""
+        """``Box(-1, 1, (1,), float32)``: the brake command (see :func:`command_of`)."""
         from gymnasium import spaces
 
         return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
 
-def action_to_command(action: Any) -> float:
+def command_of(u: Any, mapping: str) -> Any:
+    """The brake command c = T_B^mx / T_max of u = (a + 1)/2 ∈ [0, 1] (a float or an array).
+
+    ``"linear"``: c = u. ``"log"``: c = ((1 + S)^u - 1) / S with S = :data:`LOG_MAPPING_SPAN`,
+    0 at a = -1 and 1 at a = +1 like the linear mapping, but an action step changes the torque
+    by a fixed fraction of itself (dc/c ≈ ln(1 + S) du for c ≫ 1/S): a policy's resolution and
+    exploration are the same on ice (T_B ≈ 0.05 T_max) as on dry asphalt (≈ 0.6 T_max).
+    """
+    if mapping == "linear":
+        return u
+    return np.expm1(np.log1p(LOG_MAPPING_SPAN) * u) / LOG_MAPPING_SPAN
+
+
+def action_of(command: float, mapping: str = "linear") -> float:
+    """The action a ∈ [-1, 1] whose brake command is ``command`` ∈ [0, 1] (clipped into it):
+    the inverse of :func:`command_of`, for controllers that compute a torque."""
+    c = min(max(float(command), 0.0), 1.0)
+    u = (
+        c
+        if mapping == "linear"
+        else math.log1p(LOG_MAPPING_SPAN * c) / math.log1p(LOG_MAPPING_SPAN)
+    )
+    return 2.0 * u - 1.0
+
+
+def action_to_command(action: Any, mapping: str = "linear") -> float:
     """Map an action in [-1, 1] to the brake command in [0, 1]; ``ValueError`` if malformed."""
     a = np.asarray(action, dtype=np.float64)
     if a.size != 1 or a.ndim > 1:
@@ -260,10 +317,12 @@ def action_to_command(action: Any) -> float:
     value = float(a.reshape(-1)[0])
     if not math.isfinite(value):
         raise ValueError(f"action {action!r} is not finite; allowed: a number in [-1, 1]")
-    return min(max(0.5 * (value + 1.0), 0.0), 1.0)
+    return float(command_of(min(max(0.5 * (value + 1.0), 0.0), 1.0), mapping))
 
 
-def actions_to_commands(actions: Any, num_envs: int, out: np.ndarray) -> None:
+def actions_to_commands(
+    actions: Any, num_envs: int, out: np.ndarray, mapping: str = "linear"
+) -> None:
     """Map a batch of actions, shape (n, 1) or (n,), into ``out`` (n,) with the single env's
     rule and its error for a non-finite entry; ``ValueError`` for a wrong shape."""
     a = np.asarray(actions, dtype=np.float64)
@@ -279,3 +338,5 @@ def actions_to_commands(actions: Any, num_envs: int, out: np.ndarray) -> None:
             "number in [-1, 1]"
         )
     np.clip(0.5 * (a + 1.0), 0.0, 1.0, out=out)
+    if mapping != "linear":
+        out[:] = command_of(out, mapping)

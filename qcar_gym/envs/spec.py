@@ -149,6 +149,7 @@ CONFIG_SLOTS: tuple[Slot, ...] = (
     Slot("max_episode_time", "s", "the episode is truncated after this time"),
     Slot("reward_distance_weight", "-", "w_d"),
     Slot("reward_slip_weight", "-", "w_s"),
+    Slot("reward_per_second", "-", "1: both reward terms × t_ideal / 1 s; 0: per episode"),
     Slot("sensor_noise", "-", "noise std in observation units on the noisy channels"),
     Slot("speed_scale", "m/s", "v_scale, upper end of the constructor's v0 range"),
     Slot("wheel_radius", "m", "r_ref, dynamic tire radius at static load"),

@@ -107,7 +107,7 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
 
     def step(self, actions: Any):
         batch = self.batch
-        actions_to_commands(actions, self.num_envs, batch.commands)
+        actions_to_commands(actions, self.num_envs, batch.commands, self.setup.action_mapping)
         restart = np.flatnonzero(self._autoreset)  # next-step mode: these cars start anew
         batch.active[:] = True
         batch.active[restart] = False

@@ -522,6 +522,8 @@ def test_unknown_reset_option():
         ({"stop_speed": 2.0}, r"stop_speed = 2.0 m/s is outside the allowed range \[0.05, 1\]"),
         ({"sensor_noise": -0.1}, r"sensor_noise = -0.1 is outside the allowed range \[0, inf\)"),
         ({"mu_jump": {"x": 5.0}}, r"mu_jump = .* exactly the keys 'x' and 'surface'"),
+        ({"surface": "random_narrow"}, r"or 'random_wide' \(μ_n log-uniform in \(0.05, 1.5\)\)"),
+        ({"reward_normalization": "step"}, r"allowed: \['episode', 'time'\]"),
     ],
     ids=lambda v: str(v) if isinstance(v, dict) else "",
 )
@@ -544,3 +546,29 @@ def test_bad_reset_options(options, match):
     env = QuarterCarBrakeEnv()
     with pytest.raises(ValueError, match=match):
         env.reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("surface", ["dry", "ice"])
+def test_time_normalised_rewards_are_the_episode_ones_times_t_ideal(surface):
+    """Same stop, both normalisations: each step's terms differ by t_ideal = 2 d_ideal / v0
+    exactly, and the observations and the physics not at all."""
+    options = {"surface": surface, "v0": 20.0, "road": "flat"}
+    a, b = (
+        QuarterCarBrakeEnv(control_period=0.01),
+        QuarterCarBrakeEnv(control_period=0.01, reward_normalization="time"),
+    )
+    a.reset(seed=3, options=options)
+    b.reset(seed=3, options=options)
+    rng = np.random.default_rng(0)
+    done = False
+    while not done:
+        action = rng.uniform(-1.0, 1.0, 1).astype(np.float32)
+        oa, _, ta, ua, ia = a.step(action)
+        ob, _, tb, ub, ib = b.step(action)
+        np.testing.assert_array_equal(oa, ob)
+        assert (ta, ua) == (tb, ub)
+        done = ta or ua
+    t_ideal = 2.0 * ia["d_ideal"] / ia["v0"]
+    assert ib["reward_distance"] == pytest.approx(ia["reward_distance"] * t_ideal, rel=1e-12)
+    assert ib["reward_slip"] == pytest.approx(ia["reward_slip"] * t_ideal, rel=1e-12)
+    assert (t_ideal > 10.0) == (surface == "ice")

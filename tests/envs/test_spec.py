@@ -12,7 +12,13 @@ import pytest
 
 from qcar_gym.envs import QuarterCarBrakeEnv
 from qcar_gym.envs import kernel as K
-from qcar_gym.envs.setup import ARGUMENTS, EnvSetup, action_to_command, actions_to_commands
+from qcar_gym.envs.setup import (
+    ARGUMENTS,
+    LOG_MAPPING_SPAN,
+    EnvSetup,
+    action_to_command,
+    actions_to_commands,
+)
 from qcar_gym.envs.spec import (
     CAR_INDEX,
     CAR_SIZE,
@@ -198,3 +204,58 @@ def test_docstring_names_every_info_key():
     section = DOC.split("## Episode End", 1)[1].split("## Arguments", 1)[0]
     missing = [k for k in (*STEP_INFO_KEYS, *SUMMARY_KEYS) if f"``{k}``" not in section]
     assert not missing, missing
+
+
+def test_log_action_mapping_keeps_the_ends_and_has_a_constant_relative_resolution():
+    a = np.linspace(-1.0, 1.0, 201)
+    out = np.empty(a.size)
+    actions_to_commands(a, a.size, out, "log")
+    assert out[0] == 0.0 and out[-1] == pytest.approx(1.0, abs=1e-15)
+    assert np.all(np.diff(out) > 0.0)
+    assert out.tolist() == [action_to_command([x], "log") for x in a]
+    # c = ((1 + S)^u - 1)/S: d ln(c + 1/S)/du = ln(1 + S) everywhere
+    u = 0.5 * (a + 1.0)
+    slope = np.diff(np.log(out + 1.0 / LOG_MAPPING_SPAN)) / np.diff(u)
+    np.testing.assert_allclose(slope, np.log1p(LOG_MAPPING_SPAN), rtol=1e-9)
+    # ice (c ≈ 0.05) and dry (c ≈ 0.6): the same action step moves the torque by a similar share
+    step = 0.02
+    ice = action_to_command([0.05], "log")
+    at = {c: next(x for x in a if action_to_command([x], "log") >= c) for c in (0.05, 0.6)}
+    ice_share = action_to_command([at[0.05] + step], "log") / action_to_command([at[0.05]], "log")
+    dry_share = action_to_command([at[0.6] + step], "log") / action_to_command([at[0.6]], "log")
+    assert ice > 0.0 and abs(ice_share - dry_share) < 0.02
+    linear_ice = action_to_command([-0.9 + step]) / action_to_command([-0.9])
+    assert linear_ice - 1.0 > 3 * (dry_share - 1.0)  # the linear mapping: 20 % on ice
+
+
+def test_the_linear_mapping_is_the_default_and_a_bad_mapping_is_refused():
+    assert EnvSetup.from_kwargs().action_mapping == "linear"
+    assert action_to_command([0.0]) == 0.5
+    with pytest.raises(ValueError, match=r"action_mapping = 'exp'; allowed: \['linear', 'log'\]"):
+        EnvSetup.from_kwargs(action_mapping="exp")
+
+
+def test_random_wide_draws_every_accepted_mu_log_uniformly():
+    from qcar_gym.envs.episode import EpisodeSettings, draw_episode
+    from qcar_gym.model.parameters import MU_RANGE
+
+    rng = np.random.default_rng(0)
+    settings = EpisodeSettings(surface="random_wide")
+    mus = np.array([draw_episode(rng, settings).mu for _ in range(4000)])
+    assert MU_RANGE[0] <= mus.min() and mus.max() <= MU_RANGE[1]
+    share = np.log(mus / MU_RANGE[0]) / np.log(MU_RANGE[1] / MU_RANGE[0])
+    counts, _ = np.histogram(share, bins=4, range=(0.0, 1.0))
+    assert np.all(np.abs(counts - 1000) < 120)  # uniform in log μ
+    assert np.mean(mus < 0.15) == pytest.approx(np.log(3) / np.log(30), abs=0.03)
+
+
+def test_random_draws_as_before():
+    """``surface="random"``: μ_n = 0.1 + 0.9 u, the same number as rng.uniform(0.1, 1.0)."""
+    from qcar_gym.envs.episode import EpisodeSettings, draw_episode
+
+    for seed in range(50):
+        reference = np.random.default_rng(seed)
+        reference.uniform()  # v0 is drawn first
+        expected = reference.uniform(0.1, 1.0)
+        episode = draw_episode(np.random.default_rng(seed), EpisodeSettings(surface="random"))
+        assert episode.mu == expected

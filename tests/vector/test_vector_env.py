@@ -191,3 +191,8 @@ def test_cars_keep_no_road_of_their_own_beyond_the_shared_tables():
     np.testing.assert_array_equal(
         batch.snapshot(4).episode.road_table, single.unwrapped.snapshot().episode.road_table
     )
+
+
+def test_log_action_mapping_and_wide_surfaces_equal_sync():
+    kwargs = {**SHORT, "surface": "random_wide", "action_mapping": "log"}
+    assert _compare(AutoresetMode.NEXT_STEP, 200, max_episode_time=2.0, **kwargs) >= 3
