@@ -8,7 +8,7 @@ e.g. from :func:`agents.comparison.default_controllers`.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 from typing import Any, Protocol
 
@@ -61,6 +61,13 @@ class ControllerSpec:
         if not callable(self.make):
             raise ValueError(f"ControllerSpec {self.name!r}: make = {self.make!r} is not callable")
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
+
+    def under(self, conditions: Mapping[str, Any]) -> ControllerSpec:
+        """This controller with ``conditions`` (env arguments such as ``sensor_noise`` or
+        ``actuator_time_constant``) replacing its own; itself when there are none."""
+        if not conditions:
+            return self
+        return replace(self, env_kwargs={**self.env_kwargs, **conditions})
 
     def make_env(self) -> QuarterCarBrakeEnv:
         """A fresh env with this controller's arguments."""

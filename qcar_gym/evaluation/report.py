@@ -89,20 +89,82 @@ def check_cells(result: EvaluationResult) -> list[list[str]]:
     return rows
 
 
+STATISTICS_TITLE = (
+    "d/d_ideal over all stops: mean and interquartile mean, 95 % stratified-bootstrap CIs"
+)
+
+
+def statistics_cells(result: EvaluationResult) -> tuple[list[str], list[list[str]]]:
+    """(columns, rows): per controller its mean and IQM of d/d_ideal with their CIs, its
+    worst stop and the share of grid cells where it stops shorter than each other one."""
+    names = result.names
+    columns = ["controller", "mean [95 % CI]", "IQM [95 % CI]", "worst stop"]
+    columns += [f"cells won vs {result.label(n)}" for n in names]
+    rows = []
+    for name in names:
+        entry = result.statistics[name]
+        mean, iqm = entry["mean"], entry["iqm"]
+        cells = [
+            result.label(name),
+            f"{mean['value']:.3f} [{mean['ci_low']:.3f}, {mean['ci_high']:.3f}]",
+            f"{iqm['value']:.3f} [{iqm['ci_low']:.3f}, {iqm['ci_high']:.3f}]",
+            f"{entry['worst']:.3f}",
+        ]
+        cells += [
+            "-" if other == name else f"{100 * entry['better_cells'][other]:.0f} %"
+            for other in names
+        ]
+        rows.append(cells)
+    return columns, rows
+
+
+ROBUSTNESS_TITLE = "Robustness: mean d/d_ideal under sensor noise × actuator lag"
+
+
+def _robustness_table(result: EvaluationResult) -> tuple[list[str], list[list[str]]] | None:
+    if result.robustness is None:
+        return None
+    from qcar_gym.evaluation.robustness import robustness_cells
+
+    labels = {c.name: c.label for c in result.controllers}
+    return robustness_cells(result.robustness, labels)
+
+
 def print_tables(result: EvaluationResult, plain: bool = False) -> None:
-    """Print the summary table and the UN R13-H checks."""
-    print_table(SUMMARY_TITLE, SUMMARY_COLUMNS, summary_cells(result), plain=plain)
+    """Print the summary table, the statistics, the UN R13-H checks and the robustness table."""
+    print_table(_summary_title(result), SUMMARY_COLUMNS, summary_cells(result), plain=plain)
+    if result.statistics:
+        print_table(STATISTICS_TITLE, *statistics_cells(result), plain=plain)
     print_table(CHECKS_TITLE, CHECKS_COLUMNS, check_cells(result), plain=plain)
+    table = _robustness_table(result)
+    if table is not None:
+        print_table(ROBUSTNESS_TITLE, *table, plain=plain)
+
+
+def _summary_title(result: EvaluationResult) -> str:
+    if not result.conditions:
+        return SUMMARY_TITLE
+    shown = ", ".join(f"{k} = {v:g}" for k, v in result.conditions.items())
+    return f"{SUMMARY_TITLE}; every controller with {shown}"
 
 
 def _markdown_row(cells: Sequence[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def _markdown(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    return [_markdown_row(columns), "|" + "---|" * len(columns), *map(_markdown_row, rows)]
+
+
 def markdown_table(result: EvaluationResult) -> str:
-    """Per surface and controller: mean d/d_ideal, distance, ε, RMS slip error, time locked."""
-    lines = [_markdown_row(MARKDOWN_COLUMNS), "|" + "---|" * len(MARKDOWN_COLUMNS)]
-    lines += [_markdown_row(cells) for cells in summary_cells(result)]
+    """Per surface and controller: mean d/d_ideal, distance, ε, RMS slip error, time locked;
+    then the statistics and (if run) the robustness table, each under a heading."""
+    lines = _markdown(MARKDOWN_COLUMNS, summary_cells(result))
+    if result.statistics:
+        lines += ["", f"**{STATISTICS_TITLE}**", "", *_markdown(*statistics_cells(result))]
+    table = _robustness_table(result)
+    if table is not None:
+        lines += ["", f"**{ROBUSTNESS_TITLE}**", "", *_markdown(*table)]
     return "\n".join(lines) + "\n"
 
 
@@ -127,7 +189,10 @@ def summary_document(result: EvaluationResult, model: str | None) -> dict[str, A
         "episodes": grid.episodes,
         "seed": grid.seed,
         "model": model,
+        "conditions": result.conditions,
         "summary": result.summary,
+        "statistics": result.statistics,
+        "robustness": result.robustness,
     }
 
 

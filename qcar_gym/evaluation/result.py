@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +21,9 @@ OUTPUT_FILES = (*report.TABLE_FILES, *PLOT_FILES)
 OUTPUT_DESCRIPTIONS = {
     "episodes.csv": "one row per stop: controller, grid cell, seed and its metrics",
     "summary.csv": "means per surface and controller (d/d_ideal, distance, ε, slip error, ...)",
-    "summary.json": "the grid, episodes, seed, model and the summary rows",
-    "summary.md": "the summary as a Markdown table",
+    "summary.json": "the grid, episodes, seed, model, conditions, the summary rows, the "
+    "statistics (mean and IQM of d/d_ideal with 95 % bootstrap CIs, cells won) and robustness",
+    "summary.md": "the summary, the statistics and the robustness table in Markdown",
     "r13h.json": "adhesion utilisation ε per surface and the μ-jump tests per controller",
     "stopping_distance.png": "mean stopping distance per surface, speed and controller",
     "time_histories.png": "one stop per surface: speeds, slip with λ*, brake torque",
@@ -44,6 +45,13 @@ class EvaluationResult:
             (``r13h.json``).
         histories: per (surface, controller name) the stop whose time histories are plotted
             (flat road, the speed closest to 110 km/h, episode 0); empty without a flat road.
+        statistics: per controller name, the mean and IQM of d/d_ideal with 95 %
+            stratified-bootstrap intervals, the worst stop and the share of cells where it beats
+            each other controller (:func:`~qcar_gym.evaluation.summary.controller_statistics`).
+        conditions: the env arguments every controller ran under (``sensor_noise``,
+            ``actuator_time_constant``); empty: each its own.
+        robustness: the rows of the robustness table
+            (:func:`~qcar_gym.evaluation.robustness.robustness`); None: not run.
     """
 
     grid: EvaluationGrid
@@ -52,6 +60,9 @@ class EvaluationResult:
     summary: list[dict[str, Any]]
     r13h: dict[str, Any]
     histories: dict[tuple[str, str], Stop]
+    statistics: dict[str, dict[str, Any]] = field(default_factory=dict)
+    conditions: dict[str, float] = field(default_factory=dict)
+    robustness: list[dict[str, Any]] | None = None
 
     @property
     def names(self) -> list[str]:

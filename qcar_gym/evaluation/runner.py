@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from qcar_gym import reporting
@@ -16,7 +16,9 @@ from qcar_gym.evaluation.protocol import (
     run_stop,
 )
 from qcar_gym.evaluation.result import EvaluationResult
-from qcar_gym.evaluation.summary import aggregate
+from qcar_gym.evaluation.robustness import robustness as run_robustness
+from qcar_gym.evaluation.robustness import robustness_grid
+from qcar_gym.evaluation.summary import aggregate, controller_statistics
 
 #: Stops per controller besides the grid: the high→low and the low→high μ-jump tests.
 JUMP_STOPS = 2
@@ -54,7 +56,12 @@ def _evaluate_one(
 
 
 def evaluate(
-    controllers: Sequence[ControllerSpec], grid: EvaluationGrid, progress: bool = True
+    controllers: Sequence[ControllerSpec],
+    grid: EvaluationGrid,
+    progress: bool = True,
+    *,
+    conditions: Mapping[str, float] | None = None,
+    robustness: bool = False,
 ) -> EvaluationResult:
     """Run every controller on every stop of ``grid`` and on the two μ-jump tests.
 
@@ -63,6 +70,10 @@ def evaluate(
             order of the tables and plots).
         grid: the surfaces, speeds, roads and episodes.
         progress: show a progress bar over the stops (on standard error).
+        conditions: env arguments every controller runs under, replacing its own (e.g.
+            ``{"sensor_noise": 0.01, "actuator_time_constant": 0.01}``); None: each its own.
+        robustness: also run the robustness table (sensor noise × actuator lag,
+            :mod:`qcar_gym.evaluation.robustness`) on its own small grid.
 
     Returns:
         The :class:`EvaluationResult`; ``result.write(out)`` writes the files.
@@ -70,8 +81,9 @@ def evaluate(
     Raises:
         ValueError: no controllers, a non-:class:`ControllerSpec` or a repeated name.
     """
-    specs = list(controllers)
-    check_controllers(specs)
+    check_controllers(list(controllers))
+    conditions = dict(conditions or {})
+    specs = [spec.under(conditions) for spec in controllers]
     rows: list[dict[str, Any]] = []
     histories: dict[tuple[str, str], Stop] = {}
     r13h: dict[str, Any] = {}
@@ -81,4 +93,10 @@ def evaluate(
             spec_rows, spec_histories, r13h[spec.name] = _evaluate_one(spec, grid, bar)
             rows += spec_rows
             histories.update(spec_histories)
-    return EvaluationResult(grid, tuple(specs), rows, aggregate(rows), r13h, histories)
+    table = None
+    if robustness:
+        table = run_robustness(list(controllers), robustness_grid(grid), progress=progress)
+    statistics = controller_statistics(rows, [spec.name for spec in specs])
+    return EvaluationResult(
+        grid, tuple(specs), rows, aggregate(rows), r13h, histories, statistics, conditions, table
+    )

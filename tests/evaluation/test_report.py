@@ -44,7 +44,16 @@ def test_episodes_csv_has_one_row_per_stop(written, tiny_result):
 
 def test_summary_json_records_the_grid_the_model_and_the_means(written, tiny_result):
     document = json.loads((written[0] / "summary.json").read_text())
-    assert list(document) == ["grid", "episodes", "seed", "model", "summary"]
+    assert list(document) == [
+        "grid",
+        "episodes",
+        "seed",
+        "model",
+        "conditions",
+        "summary",
+        "statistics",
+        "robustness",
+    ]
     assert document["grid"] == {
         "controllers": ["locked", "oracle"],
         "surfaces": ["dry"],
