@@ -42,6 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from qcar_gym.envs.setup import action_of
 from qcar_gym.evaluation.episode import run_episode
 from qcar_gym.model.parameters import GRAVITY
 
@@ -78,10 +79,10 @@ def _is_true(flag: Any) -> bool:
     return bool(np.any(np.asarray(flag)))
 
 
-def _command_to_action(command: float) -> np.ndarray:
-    """Brake command ∈ [0, 1] of T_max → action ∈ [-1, 1], shape (1,) float32."""
-    command = min(max(command, 0.0), 1.0)
-    return np.array([2.0 * command - 1.0], dtype=np.float32)
+def _command_to_action(command: float, mapping: str = "linear") -> np.ndarray:
+    """Brake command ∈ [0, 1] of T_max → action ∈ [-1, 1] under the env's action mapping,
+    shape (1,) float32."""
+    return np.array([action_of(command, mapping)], dtype=np.float32)
 
 
 class BaseController:
@@ -103,6 +104,8 @@ class BaseController:
         self.control_period = float(self._base.control_period)
         #: T_max, the torque of action +1 [Nm].
         self.torque_max = float(self._base.torque_max)
+        #: How the env maps an action to the brake command ("linear" or "log").
+        self.action_mapping = str(self._base.setup.action_mapping)
         self.observation_mode: str = self.layout.mode
         self.observation_size = self.layout.size
         self._last_time: float | None = None
@@ -716,7 +719,7 @@ class RuleBasedABS(BaseController):
             self.phase = PHASE_FULL_BRAKE
             return np.array([FULL_BRAKE], dtype=np.float32)
         self._step_torque(threshold)
-        return _command_to_action(self._command() / self.torque_max)
+        return _command_to_action(self._command() / self.torque_max, self.action_mapping)
 
 
 # --- oracle slip controller ------------------------------------------------------------------
@@ -795,4 +798,4 @@ class OracleSlipController(BaseController):
             self.integral = min(
                 max(self.integral, -self.feedforward), self.torque_max - self.feedforward
             )
-        return _command_to_action(torque / self.torque_max)
+        return _command_to_action(torque / self.torque_max, self.action_mapping)

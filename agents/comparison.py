@@ -5,6 +5,8 @@ name                    label             runs on
 ======================  ================  ====================================================
 ``"policy"``            "PPO policy"      the env arguments it was trained with
                         (its algorithm)   (:func:`agents.load_policy`)
+``"policy_sensors"``    "PPO policy       the shipped sensors-only policy's arguments
+                        (sensors)"        (``load_policy("sensors")``)
 ``"locked"``            "locked wheel"    the default env (:class:`agents.LockedWheel`)
 ``"rule_based"``        "rule-based ABS"  ``observation="sensors"`` (:class:`agents.RuleBasedABS`)
 ``"oracle"``            "slip oracle"     the default env (:class:`agents.OracleSlipController`)
@@ -23,23 +25,31 @@ from agents.baselines import LockedWheel, OracleSlipController, RuleBasedABS
 from qcar_gym.evaluation import ControllerSpec
 from qcar_gym.evaluation.grid import check_distinct
 
-CONTROLLER_NAMES = ("policy", "locked", "rule_based", "oracle")
+CONTROLLER_NAMES = ("policy", "policy_sensors", "locked", "rule_based", "oracle")
 
 
 def policy_controller(
-    model_path: str | Path | None = None, *, trust: bool = False
+    model_path: str | Path | None = None,
+    *,
+    trust: bool = False,
+    name: str = "policy",
+    color: str = "C0",
 ) -> ControllerSpec:
-    """The trained policy at ``model_path`` (a run folder or model .zip; None: the shipped one).
+    """The trained policy at ``model_path`` (a run folder or model .zip, or a shipped policy's
+    name; None: the shipped full-observation one), as the controller ``name``.
 
-    Its label names its algorithm ("PPO policy", "SAC policy", ...). ``trust`` loads
-    old-format (pickled) files, which executes code from them (:func:`agents.load_policy`).
-    Raises :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
+    Its label names its algorithm and, for the production sensors, the observation ("PPO
+    policy", "PPO policy (sensors)", ...). ``trust`` loads old-format (pickled) files, which
+    executes code from them (:func:`agents.load_policy`). Raises
+    :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """
     from agents.policy import load_policy  # the training stack, only when a policy is asked for
 
     policy = load_policy(model_path, trust=trust)
     label = f"{policy.config.get('algo', 'ppo').upper()} policy"
-    return ControllerSpec("policy", label, dict(policy.env_kwargs), lambda env: policy, "C0")
+    if policy.env_kwargs.get("observation") == "sensors":
+        label += " (sensors)"
+    return ControllerSpec(name, label, dict(policy.env_kwargs), policy.for_env, color)
 
 
 BASELINES = {
@@ -56,11 +66,13 @@ def default_controllers(
     model_path: str | Path | None = None,
     *,
     trust: bool = False,
+    sensors_model_path: str | Path | None = None,
 ) -> list[ControllerSpec]:
     """The specs of ``names`` (out of :data:`CONTROLLER_NAMES`), in that order.
 
-    All names are checked before the policy (if named) is loaded from ``model_path`` (with
-    ``trust``: old-format pickled files too, executing code from them).
+    All names are checked before the policies (if named) are loaded: ``"policy"`` from
+    ``model_path``, ``"policy_sensors"`` from ``sensors_model_path`` (default: the shipped
+    sensors policy); with ``trust`` old-format pickled files too, executing code from them.
 
     Raises:
         ValueError: an unknown or repeated name, or no name; ``PolicyLoadError`` (a
@@ -73,5 +85,11 @@ def default_controllers(
     if not names:
         raise ValueError(f"name at least one controller of {list(CONTROLLER_NAMES)}")
     check_distinct("controllers", names)
-    policy = [policy_controller(model_path, trust=trust)] if "policy" in names else []
-    return [policy[0] if n == "policy" else BASELINES[n] for n in names]
+    specs = {}
+    if "policy" in names:
+        specs["policy"] = policy_controller(model_path, trust=trust)
+    if "policy_sensors" in names:
+        specs["policy_sensors"] = policy_controller(
+            sensors_model_path or "sensors", trust=trust, name="policy_sensors", color="C4"
+        )
+    return [specs[n] if n in specs else BASELINES[n] for n in names]

@@ -19,8 +19,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
 from qcar_gym.envs.setup import EnvSetup
+from qcar_gym.envs.spec import ACTUATOR_CHANNEL, ObservationLayout
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: The shipped policies by name: ``load_policy("sensors")``; ``load_policy()`` is ``"full"``.
+PRETRAINED: dict[str, Path] = {
+    "full": PRETRAINED_DIR,  # the full observation
+    "sensors": PRETRAINED_DIR / "sensors",  # wheel speed and accelerometer only
+}
 
 #: Names inside a run folder of ``train.py`` (see :mod:`agents.experiment`).
 MODEL_FILE = "model.zip"
@@ -44,22 +50,104 @@ class TrainedPolicy:
     (control period, observation kind, ...): build the evaluation env with them.
     """
 
-    def __init__(self, model, normalizer, env_kwargs: dict[str, Any], path: Path, config: dict):
+    def __init__(
+        self,
+        model,
+        normalizer,
+        env_kwargs: dict[str, Any],
+        path: Path,
+        config: dict,
+        frame_stack: int = 1,
+    ):
         self.model = model
         self.normalizer = normalizer
         self.env_kwargs = env_kwargs
         self.path = path
         self.config = config
+        self.frame_stack = frame_stack
+
+    @property
+    def layout(self) -> ObservationLayout:
+        """The observation the policy was trained on (channels and scales)."""
+        return EnvSetup.from_kwargs(**self.env_kwargs).layout
+
+    def for_env(self, env: Any) -> Any:
+        """A predictor of this policy for ``env``: itself when ``env``'s observation is the
+        training one, else a :class:`ChannelAdapter` that picks the training channels by name
+        (and rescales them), e.g. for an env with an actuator lag the policy was not trained
+        with. ``ValueError`` naming a channel the policy needs and ``env`` lacks."""
+        given = env.observation_layout
+        if given.names == self.layout.names and np.array_equal(given.high, self.layout.high):
+            scales = [given.scale(n) for n in given.names]
+            if scales == [self.layout.scale(n) for n in given.names]:
+                return self
+        return ChannelAdapter(self, self.layout, given)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's ``predict`` on a raw observation (or a batch). A policy trained on stacked
+        observations (``frame_stack`` n > 1) keeps the last n normalised ones in ``state``, as
+        SB3's ``VecFrameStack`` does: zeros before the first, which an ``episode_start`` (or a
+        None ``state``) brings back."""
         obs = np.asarray(obs, dtype=np.float32)
         if self.normalizer is not None and self.normalizer.norm_obs:
             obs = self.normalizer.normalize_obs(obs).astype(np.float32)
+        if self.frame_stack > 1:
+            state = self._stacked(obs, state, episode_start)
+            obs = state
         action, _ = self.model.predict(obs, deterministic=deterministic)
         return action, state
 
+    def _stacked(self, obs: np.ndarray, state: Any, episode_start: Any) -> np.ndarray:
+        width = obs.shape[-1]
+        if state is None:
+            state = np.zeros((*obs.shape[:-1], width * self.frame_stack), dtype=np.float32)
+        else:
+            state = np.roll(state, -width, axis=-1)
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if obs.ndim == 1 and starts.any():
+                state[:] = 0.0
+            elif obs.ndim > 1:
+                state[starts] = 0.0
+        state[..., -width:] = obs
+        return state
+
     def __repr__(self) -> str:
         return f"TrainedPolicy({str(self.path)!r}, algo={self.config.get('algo')!r})"
+
+
+class ChannelAdapter:
+    """A policy run on an env whose observation differs from its training one.
+
+    Each training channel is read by name from the env's observation and rescaled to the
+    training scale. The one channel that may be missing is the actuator's current torque limit
+    (``brake_torque_limit``) of a policy trained with an actuator lag, run on an ideal actuator:
+    there it equals the last brake command, which is read instead. Channels the policy was not
+    trained on (the actuator's, on an env with a lag) are left out.
+    """
+
+    def __init__(self, policy: TrainedPolicy, trained: ObservationLayout, given: ObservationLayout):
+        indices, factors = [], []
+        for name in trained.names:
+            source = name
+            if not given.has(name):
+                if name != ACTUATOR_CHANNEL or not given.has("brake_command"):
+                    raise ValueError(
+                        f"the policy {str(policy.path)!r} reads the observation channel {name!r}, "
+                        f"which this env's observation {list(given.names)} does not have"
+                    )
+                source = "brake_command"
+            indices.append(given.index(source))
+            factors.append(given.scale(source) / trained.scale(name))
+        self.policy = policy
+        self.indices = np.array(indices)
+        self.factors = np.array(factors, dtype=np.float32)
+        self.low, self.high = trained.low, trained.high
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(obs, dtype=np.float32)[..., self.indices] * self.factors
+        obs = np.clip(obs, self.low, self.high).astype(np.float32)
+        return self.policy.predict(obs, state, episode_start, deterministic)
 
 
 def _run_folder(model_file: Path) -> Path:
@@ -73,10 +161,14 @@ def resolve_model_path(path: str | Path | None, *, final_first: bool = False) ->
 
     A folder gives its ``best/model.zip`` (best on the validation scenarios) if there is one,
     else its final ``model.zip``; ``final_first`` swaps the two (resuming continues the final
-    model). ``None`` is the shipped pretrained policy. Raises :class:`PolicyLoadError` for a
-    path that does not exist or a folder without a model.
+    model). ``None`` is the shipped full-observation policy, and a name of :data:`PRETRAINED`
+    (a ``str``, ``"full"`` or ``"sensors"``) a shipped policy: a folder of that name is given as
+    ``"./sensors"`` or a ``Path``. Raises :class:`PolicyLoadError` for a path that does not
+    exist or a folder without a model.
     """
-    path = Path(path).expanduser() if path is not None else PRETRAINED_DIR
+    if path is None or (isinstance(path, str) and path in PRETRAINED):
+        path = PRETRAINED[path or "full"]
+    path = Path(path).expanduser()
     if path.is_dir():
         candidates = (path / BEST_DIR / MODEL_FILE, path / MODEL_FILE)
         for candidate in reversed(candidates) if final_first else candidates:
@@ -153,11 +245,17 @@ class RunSettings:
     action_space: gym.Space
     arguments: dict[str, Any]  # the algorithm's constructor arguments (model_arguments)
     normalized: bool  # whether training wrapped the env in a VecNormalize
+    frame_stack: int = 1  # observations stacked for the model (the Zoo's frame_stack)
 
     @classmethod
     def from_config(cls, config: dict[str, Any], config_file: Path) -> RunSettings:
         """:class:`PolicyLoadError` naming ``config_file`` for an unknown algo or bad entry."""
-        from agents.training import ALGORITHMS, model_arguments, normalize_arguments
+        from agents.training import (
+            ALGORITHMS,
+            frame_stack,
+            model_arguments,
+            normalize_arguments,
+        )
 
         algo = config.get("algo", "ppo")
         if algo not in ALGORITHMS:
@@ -172,14 +270,27 @@ class RunSettings:
             normalized = normalize_arguments(hyperparams) is not None
         except (TypeError, ValueError, KeyError) as error:
             raise PolicyLoadError(f"run config {str(config_file)!r} is invalid: {error}") from None
+        frames = frame_stack(hyperparams)
         space = setup.observation_space()
         return cls(
-            algo, ALGORITHMS[algo], env_kwargs, space, setup.action_space(), arguments, normalized
+            algo,
+            ALGORITHMS[algo],
+            env_kwargs,
+            space,
+            setup.action_space(),
+            arguments,
+            normalized,
+            frames,
         )
 
 
 def load_policy(path: str | Path | None = None, *, trust: bool = False) -> TrainedPolicy:
-    """Load a run folder or model file of ``train.py`` (default: the shipped pretrained policy).
+    """Load a run folder or model file of ``train.py``, or a shipped policy by name.
+
+    ``load_policy()`` (or ``"full"``) is the shipped full-observation policy,
+    ``load_policy("sensors")`` the shipped policy for the production sensors (wheel speed and
+    accelerometer, trained with sensor noise and actuator lag); their ``env_kwargs`` say how
+    each was trained.
 
     A run folder gives its ``best/model.zip`` (best on the validation scenarios) if there is
     one, else its final ``model.zip``. The run's ``config.json`` (next to the model or in its
@@ -193,6 +304,8 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
     of its ``config.json``, a missing normaliser of a model trained with one, and (without
     ``trust``) a file that would run code when loaded.
     """
+    from agents.training import stacked_space
+
     model_file, folder = resolve_model_path(path)
     # a best/ model carries the config it was trained with (best/config.json), which may differ
     # from the run's after a resume with other env arguments
@@ -204,7 +317,7 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
             settings.algorithm,
             model_file,
             trust=trust,
-            observation_space=settings.observation_space,
+            observation_space=stacked_space(settings.observation_space, settings.frame_stack),
             action_space=settings.action_space,
             arguments=settings.arguments,
         )
@@ -216,7 +329,9 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
     except ValueError as error:
         raise PolicyLoadError(str(error)) from None
     normalizer = _normalizer_for(model_file, settings, trust)
-    return TrainedPolicy(model, normalizer, settings.env_kwargs, model_file, config)
+    return TrainedPolicy(
+        model, normalizer, settings.env_kwargs, model_file, config, settings.frame_stack
+    )
 
 
 def _normalizer_for(model_file: Path, settings: RunSettings, trust: bool):

@@ -1,10 +1,14 @@
 """Evaluate ABS controllers on QuarterCarBrake-v0: stopping distances, ε and UN R13-H checks.
 
-``python evaluate.py`` evaluates the shipped pretrained policy (agents/pretrained) and the
-baselines (locked wheel, rule-based ABS, slip oracle) on the default grid: surfaces dry, wet,
-snow, ice × v0 50, 80, 110, 130 km/h × roads flat and iso_b × 3 episodes (seeds). Each
-controller runs at its own setting: the policy with the env arguments it was trained with, the
-rule-based ABS on the production-sensor observation, the others on the default env.
+``python evaluate.py`` evaluates the shipped pretrained policies (agents/pretrained: the full
+observation; agents/pretrained/sensors: wheel speed and accelerometer only) and the baselines
+(locked wheel, rule-based ABS, slip oracle) on the default grid: surfaces dry, wet, snow, ice
+× v0 50, 80, 110, 130 km/h × roads flat and iso_b × 3 episodes (seeds). Each controller runs at
+its own setting: a policy with the env arguments it was trained with, the rule-based ABS on the
+production-sensor observation, the others on the default env; ``--sensor-noise`` and
+``--actuator-time-constant`` put every controller under the same conditions. Then the
+robustness table (noise 0 / 0.01 / 0.03 × lag 0 / 10 / 30 ms on a small grid of its own;
+``--no-robustness`` skips it).
 
 Writes to ``--out`` (default runs/evaluate): ``episodes.csv`` (one row per stop),
 ``summary.csv`` / ``summary.json`` / ``summary.md`` (per surface and controller),
@@ -26,6 +30,7 @@ import sys
 from pathlib import Path
 
 from agents.comparison import CONTROLLER_NAMES, default_controllers
+from qcar_gym.envs.setup import EnvSetup
 from qcar_gym.evaluation import (
     DEFAULT_ROADS,
     DEFAULT_SPEEDS,
@@ -48,6 +53,17 @@ def _epilog() -> str:
     )
 
 
+def evaluation_conditions(
+    sensor_noise: float | None, actuator_time_constant: float | None
+) -> dict[str, float]:
+    """The env arguments given on the command line, checked by the env's own validation
+    (``ValueError`` naming the value and the allowed range)."""
+    given = {"sensor_noise": sensor_noise, "actuator_time_constant": actuator_time_constant}
+    conditions = {k: v for k, v in given.items() if v is not None}
+    EnvSetup.from_kwargs(**conditions)
+    return conditions
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description="Evaluate ABS controllers on QuarterCarBrake-v0.",
@@ -55,6 +71,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--model", help="run folder or model .zip (default: agents/pretrained)")
+    parser.add_argument(
+        "--sensors-model",
+        help="the policy_sensors controller's run folder or model .zip "
+        "(default: agents/pretrained/sensors)",
+    )
     parser.add_argument(
         "--controllers",
         default=",".join(CONTROLLER_NAMES),
@@ -83,6 +104,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--out", default="runs/evaluate", help="output folder (default: %(default)s)"
     )
     parser.add_argument(
+        "--sensor-noise",
+        type=float,
+        help="sensor noise std for every controller (default: each its own, 0 for the baselines)",
+    )
+    parser.add_argument(
+        "--actuator-time-constant",
+        type=float,
+        help="actuator lag [s] for every controller (default: each its own, 0 for the baselines)",
+    )
+    parser.add_argument(
+        "--no-robustness",
+        action="store_true",
+        help="skip the robustness table (noise 0/0.01/0.03 × lag 0/10/30 ms on a small grid)",
+    )
+    parser.add_argument(
         "--trust-model",
         action="store_true",
         help="load old-format (pickled) model files: this EXECUTES CODE from them",
@@ -97,7 +133,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         names = comma_list(args.controllers)
         grid = parse_grid(args.surfaces, args.speeds, args.roads, args.episodes, args.seed)
-        controllers = default_controllers(names, args.model, trust=args.trust_model)
+        conditions = evaluation_conditions(args.sensor_noise, args.actuator_time_constant)
+        controllers = default_controllers(
+            names, args.model, trust=args.trust_model, sensors_model_path=args.sensors_model
+        )
         check_writable(out, OUTPUT_FILES)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
@@ -105,7 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as error:
         print(f"error: --out {str(out)!r} cannot be written: {error}", file=sys.stderr)
         return 2
-    result = evaluate(controllers, grid, progress=not args.no_progress)
+    result = evaluate(
+        controllers,
+        grid,
+        progress=not args.no_progress,
+        conditions=conditions,
+        robustness=not args.no_robustness,
+    )
     result.print_tables()
     try:
         result.write(out, model=args.model)
