@@ -34,16 +34,41 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "td3": TD3
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 #: Keys of a hyperparameter entry that are not arguments of the algorithm.
-RUN_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "noise_type", "noise_std")
+#: A top-level section of a hyperparameter file that the RL Zoo ignores (it reads only the env
+#: id's entry): training steps of this project's own, merged into the entry by
+#: :func:`load_hyperparams`. ``distill``: the teacher-student warm start
+#: (:mod:`agents.distillation`); ``randomize``: groups of cars with other sensor noise and lag
+#: (:mod:`agents.experiment.randomization`).
+PROJECT_SECTION = "qcar-gym"
+PROJECT_KEYS = ("distill", "randomize")
+
+RUN_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "normalize",
+    "env_kwargs",
+    "frame_stack",
+    *PROJECT_KEYS,
+    "noise_type",
+    "noise_std",
+)
 NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma")
 POLICY_KWARGS_KEYS = ("net_arch", "log_std_init", "activation_fn", "ortho_init", "squash_output")
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 
-#: Fixed validation scenarios of the EvalCallback: flat road, every surface, two speeds.
+#: Surfaces of the validation scenarios.
+VALIDATION_SURFACES = ("dry", "wet", "snow", "ice")
+#: Initial speeds of the validation scenarios [km/h]: none of the evaluation grid's.
+VALIDATION_SPEEDS_KMH = (60.0, 120.0)
+#: Fixed validation scenarios of the EvalCallback (best model selection, learning curves):
+#: every surface × two speeds on an ISO class A road, seeded 0, 1, ... (ScenarioCycle). Kept
+#: apart from the evaluation grid (50/80/110/130 km/h, flat and ISO class B roads, seeds from
+#: 1000), so that the policy is never chosen on the stops it is evaluated on.
 VALIDATION_SCENARIOS: tuple[dict[str, Any], ...] = tuple(
-    {"surface": surface, "v0": v0 / 3.6, "road": "flat"}
-    for surface in ("dry", "wet", "snow", "ice")
-    for v0 in (60.0, 110.0)
+    {"surface": surface, "v0": v0 / 3.6, "road": "iso_a"}
+    for surface in VALIDATION_SURFACES
+    for v0 in VALIDATION_SPEEDS_KMH
 )
 
 
@@ -96,6 +121,7 @@ DISCOUNT = Allowed(0.0, 1.0, low_open=True)  # (0, 1]
 HYPERPARAMETER_RANGES: dict[str, Allowed] = {
     "n_timesteps": Allowed(1),
     "n_envs": COUNT,
+    "frame_stack": COUNT,
     "learning_rate": POSITIVE,
     "n_steps": COUNT,
     "batch_size": COUNT,
@@ -174,6 +200,17 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None) -> dict[s
     if not isinstance(content, dict) or qcar_gym.ENV_ID not in content:
         raise HyperparameterError(f"{file}: needs a top-level entry {qcar_gym.ENV_ID!r}")
     entry = dict(content[qcar_gym.ENV_ID] or {})
+    extras = content.get(PROJECT_SECTION) or {}
+    if not isinstance(extras, dict) or set(extras) - set(PROJECT_KEYS):
+        raise HyperparameterError(
+            f"{file}: the {PROJECT_SECTION!r} section must be a mapping with keys out of "
+            f"{list(PROJECT_KEYS)}, not {extras!r}"
+        )
+    clash = sorted(set(extras) & set(entry))
+    if clash:
+        raise HyperparameterError(f"{file}: {clash} given both in {qcar_gym.ENV_ID!r} and in "
+                                  f"{PROJECT_SECTION!r}")  # fmt: skip
+    entry.update(extras)
     run_keys = set(RUN_KEYS) - ({"noise_type", "noise_std"} if algo == "ppo" else set())
     allowed = run_keys | _algorithm_arguments(ALGORITHMS[algo])
     unknown = sorted(set(entry) - allowed)
@@ -181,7 +218,7 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None) -> dict[s
         raise HyperparameterError(
             f"{file}: unknown key(s) {unknown} for {algo}; allowed: {sorted(allowed)}"
         )
-    for key in ("normalize", "policy_kwargs", "env_kwargs"):
+    for key in ("normalize", "policy_kwargs", "env_kwargs", *PROJECT_KEYS):
         value = entry.get(key)
         if value is not None and not isinstance(value, (dict, bool)):
             raise HyperparameterError(
@@ -253,6 +290,24 @@ def model_arguments(algo: str, entry: dict[str, Any]) -> dict[str, Any]:
     if algo in ("sac", "td3") and entry.get("noise_type") == "normal":
         kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, entry["noise_std"]))
     return kwargs
+
+
+def frame_stack(entry: Mapping[str, Any]) -> int:
+    """Observations the policy sees at once (the Zoo's ``frame_stack``; 1: only the newest)."""
+    return int(entry.get("frame_stack", 1) or 1)
+
+
+def stacked_space(space: Any, frames: int) -> Any:
+    """``space`` (a 1-D Box) as SB3's ``VecFrameStack`` declares it: the observations lie end
+    to end, the oldest first, and the bounds are SB3's ``np.repeat`` of each bound ``frames``
+    times (the same set of values; a model's saved space is compared with this one)."""
+    if frames == 1:
+        return space
+    from gymnasium import spaces
+
+    low = np.repeat(space.low, frames, axis=-1)
+    high = np.repeat(space.high, frames, axis=-1)
+    return spaces.Box(low, high, dtype=space.dtype)
 
 
 def normalize_arguments(entry: dict[str, Any]) -> dict[str, Any] | None:

@@ -5,12 +5,25 @@ from __future__ import annotations
 import importlib.util
 
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    VecEnv,
+    VecFrameStack,
+    VecMonitor,
+    VecNormalize,
+)
 
 import qcar_gym
 from agents.experiment.config import RunConfig
+from agents.experiment.randomization import Randomization, randomized_batched_env
 from agents.serialization import load_model, load_normalizer
-from agents.training import ALGORITHMS, VALIDATION_SCENARIOS, ScenarioCycle, model_arguments
+from agents.training import (
+    ALGORITHMS,
+    VALIDATION_SCENARIOS,
+    ScenarioCycle,
+    frame_stack,
+    model_arguments,
+)
 from qcar_gym.envs import QuarterCarBrakeEnv
 
 HAVE_TENSORBOARD = importlib.util.find_spec("tensorboard") is not None
@@ -19,28 +32,40 @@ HAVE_TENSORBOARD = importlib.util.find_spec("tensorboard") is not None
 def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
     """(training VecEnv, validation VecEnv), normalised when configured.
 
-    Training: the batched env of ``n_envs`` cars (car i seeded ``seed + i``). Validation: one
+    Training: the batched env of ``n_envs`` cars (car i seeded ``seed + i``), or with a
+    ``randomize`` entry one batched env per group of randomised arguments
+    (:mod:`agents.experiment.randomization`). Validation: one
     env cycling through VALIDATION_SCENARIOS. A resumed normaliser (read as data,
     :func:`agents.serialization.load_normalizer`) continues its statistics; the validation
     normaliser is frozen (the EvalCallback syncs it with the training one). Raises
     ``ValueError`` for bad env arguments or a normaliser that does not fit.
     """
-    venv: VecEnv = VecMonitor(
-        qcar_gym.make_batched_vec_env(config.n_envs, seed=config.seed, **config.env_kwargs)
-    )
+    randomization = Randomization.from_entry(config.hyperparams.get("randomize"))
+    if randomization is not None:
+        cars: VecEnv = randomized_batched_env(
+            config.n_envs, config.seed, config.env_kwargs, randomization
+        )
+    else:
+        cars = qcar_gym.make_batched_vec_env(config.n_envs, seed=config.seed, **config.env_kwargs)
+    venv: VecEnv = VecMonitor(cars)
     eval_env = VecMonitor(
         DummyVecEnv(
             [lambda: ScenarioCycle(QuarterCarBrakeEnv(**config.env_kwargs), VALIDATION_SCENARIOS)]
         )
     )
-    if config.normalize is None:
-        return venv, eval_env
-    resumed = config.resume.normalizer if config.resume else None
-    if resumed is not None:
-        venv = load_normalizer(resumed, venv, trust=config.trust)
-    else:
-        venv = VecNormalize(venv, **config.normalize)
-    return venv, VecNormalize(eval_env, training=False, **config.normalize)
+    if config.normalize is not None:
+        resumed = config.resume.normalizer if config.resume else None
+        if resumed is not None:
+            venv = load_normalizer(resumed, venv, trust=config.trust)
+        else:
+            venv = VecNormalize(venv, **config.normalize)
+        eval_env = VecNormalize(eval_env, training=False, **config.normalize)
+        if resumed is not None and config.hyperparams.get("distill") not in (None, False):
+            venv.training = False  # frozen after the warm start (experiment.run.freeze_normalizer)
+    frames = frame_stack(config.hyperparams)
+    if frames > 1:  # as the Zoo does: normalise each observation, then stack them
+        venv, eval_env = VecFrameStack(venv, frames), VecFrameStack(eval_env, frames)
+    return venv, eval_env
 
 
 def build_model(config: RunConfig, venv: VecEnv) -> BaseAlgorithm:

@@ -8,8 +8,9 @@ import math
 import signal
 import sys
 import threading
+import time
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,10 +27,12 @@ from agents.experiment.folders import RunFolder
 from agents.policy import MODEL_FILE
 from agents.training import (
     VALIDATION_SCENARIOS,
+    VALIDATION_SURFACES,
     AtomicCheckpointCallback,
     SaveBestCallback,
 )
-from qcar_gym.files import atomic_write_bytes
+from qcar_gym.files import append_line, atomic_write_bytes
+from qcar_gym.model.parameters import SURFACES
 
 
 @dataclass(frozen=True)
@@ -38,11 +41,20 @@ class RewardWeights:
 
     distance: float
     slip: float
+    per_second: bool = False  # reward_normalization="time": the rewards × t_ideal / 1 s
 
     @classmethod
     def of(cls, env_kwargs: Mapping[str, Any]) -> RewardWeights:
         arguments = check_env_kwargs(env_kwargs).arguments
-        return cls(arguments["reward_distance_weight"], arguments["reward_slip_weight"])
+        return cls(
+            arguments["reward_distance_weight"],
+            arguments["reward_slip_weight"],
+            arguments["reward_normalization"] == "time",
+        )
+
+
+#: The surface name of each named μ_n (the validation scenarios use names).
+SURFACE_OF_MU = {mu: name for name, mu in SURFACES.items()}
 
 
 def stop_figures(info: Mapping[str, Any], weights: RewardWeights) -> tuple[float, float | None]:
@@ -52,7 +64,8 @@ def stop_figures(info: Mapping[str, Any], weights: RewardWeights) -> tuple[float
     ``v0``, ``vehicle_speed`` [m/s]) and the return VecMonitor records in ``info["episode"]``:
     by the env's reward contract the return is R = -w_d (d/d_ideal - 1 + v_stop²/v0²) -
     w_s mean|λ - λ*| t_stop/t_ideal with t_ideal = 2 d_ideal / v0, so mean|λ - λ*| =
-    (-w_d (d/d_ideal - 1 + v_stop²/v0²) - R) t_ideal / (w_s t_stop). The slip error is None
+    (-w_d (d/d_ideal - 1 + v_stop²/v0²) - R) t_ideal / (w_s t_stop) (R divided by t_ideal
+    first when the rewards are per second, ``reward_normalization="time"``). The slip error is None
     when w_s = 0 or the return is missing.
     """
     ratio = info["stopping_distance"] / info["d_ideal"]
@@ -62,7 +75,8 @@ def stop_figures(info: Mapping[str, Any], weights: RewardWeights) -> tuple[float
     speed_left = (info["vehicle_speed"] / info["v0"]) ** 2
     distance_return = -weights.distance * (ratio - 1.0 + speed_left)
     t_ideal = 2.0 * info["d_ideal"] / info["v0"]
-    slip_return = float(episode["r"]) - distance_return
+    episode_return = float(episode["r"]) / (t_ideal if weights.per_second else 1.0)
+    slip_return = episode_return - distance_return
     return ratio, -slip_return * t_ideal / (weights.slip * info["stopping_time"])
 
 
@@ -153,6 +167,9 @@ class ValidationCallback(EvalCallback):
         best: float,
         weights: RewardWeights,
         record: Mapping[str, Any],
+        on_validation: Callable[[dict[str, Any]], None] | None = None,
+        wall_time_before: float = 0.0,
+        validate_at_start: bool = False,
     ):
         super().__init__(
             eval_env,
@@ -170,6 +187,45 @@ class ValidationCallback(EvalCallback):
         self.best_mean_reward = best
         self.weights = weights
         self.stops: list[dict[str, Any]] = []
+        self.validations_file = folder.validations
+        self.on_validation = on_validation
+        self.wall_time_before = wall_time_before
+        self.started = time.perf_counter()  # built just before the run (and its warm start)
+        self.validate_at_start = validate_at_start
+
+    def _on_training_start(self) -> None:
+        """With ``validate_at_start`` (a warm-started model), validate it before the first
+        update, so that ``best/`` keeps it unless training improves on it."""
+        super()._on_training_start()
+        if self.validate_at_start and self.n_calls == 0:
+            self._on_step()
+
+    def validation_record(self) -> dict[str, Any]:
+        """The last validation: ``timesteps``, ``wall_time_s`` (of the run, earlier attempts
+        included), ``mean_return``, ``distance_ratio`` and ``slip_error`` (means over the
+        validation stops) and ``distance_ratio_<surface>`` per validation surface."""
+        figures = [stop_figures(info, self.weights) for info in self.stops]
+        ratios = [ratio for ratio, _ in figures]
+        # by the stop's own μ_n: the cycle of scenarios need not start at the first one
+        surfaces = [SURFACE_OF_MU.get(info.get("mu")) for info in self.stops]
+        slips = [slip for _, slip in figures if slip is not None]
+        record: dict[str, Any] = {
+            "timesteps": int(self.num_timesteps),
+            "wall_time_s": round(self.wall_time_before + time.perf_counter() - self.started, 2),
+            "mean_return": float(np.mean(self.evaluations_results[-1])),
+            "distance_ratio": float(np.mean(ratios)) if ratios else math.nan,
+            "slip_error": float(np.mean(slips)) if slips else math.nan,
+        }
+        for surface in VALIDATION_SURFACES:
+            own = [r for r, s in zip(ratios, surfaces, strict=True) if s == surface]
+            record[f"distance_ratio_{surface}"] = float(np.mean(own)) if own else math.nan
+        return record
+
+    def _append_validation(self, record: dict[str, Any]) -> None:
+        """One CSV line per validation in ``validations.csv`` (a header first if new)."""
+        if not self.validations_file.is_file():
+            append_line(self.validations_file, ",".join(record))
+        append_line(self.validations_file, ",".join(f"{v}" for v in record.values()))
 
     def _save_log(self) -> None:
         """Write the log of the validations so far (np.savez's bytes) to evaluations.npz."""
@@ -187,6 +243,10 @@ class ValidationCallback(EvalCallback):
         self.log_path = io.BytesIO()  # EvalCallback's np.savez goes here, then to the file
         keep_going = super()._on_step()
         self._save_log()
+        record = self.validation_record()
+        self._append_validation(record)
+        if self.on_validation is not None:
+            self.on_validation(record)
         record_stops(self.logger, "eval", self.stops, self.weights)
         self.logger.dump(self.num_timesteps)
         return keep_going
@@ -230,18 +290,28 @@ class SignalStop(BaseCallback):
                 signal.signal(signum, handler)
 
 
+def _wall_time_before(config: RunConfig) -> float:
+    """Wall time [s] of the resumed run's earlier attempts (0 for a new run)."""
+    if config.resume is None:
+        return 0.0
+    value = config.resume.config.get("wall_time_s", 0.0)
+    return float(value) if isinstance(value, (int, float)) else 0.0
+
+
 def build_callbacks(
     config: RunConfig,
     eval_env: VecEnv,
     history: EvaluationLog | None = None,
     *,
     record: Mapping[str, Any] | None = None,
+    on_validation: Callable[[dict[str, Any]], None] | None = None,
 ) -> CallbackList:
     """Validation (best model to ``best/``, log to ``evaluations.npz``), checkpoints and the
     figures of the training stops.
 
     ``record`` is the run's ``config.json`` saved with each best model (default:
-    ``config.record()``).
+    ``config.record()``). ``on_validation(record)`` is called after each validation with
+    :meth:`ValidationCallback.validation_record` (e.g. to report to a tuner).
 
     ``history`` is the folder's earlier validation log (continued in place, with its best as
     the bar for ``best/`` when the validation is the same). The frequencies are in env steps;
@@ -261,6 +331,9 @@ def build_callbacks(
                 best,
                 weights,
                 config.record() if record is None else record,
+                on_validation,
+                _wall_time_before(config),
+                config.resume is None and config.hyperparams.get("distill") not in (None, False),
             ),
             AtomicCheckpointCallback(
                 save_freq=max(config.checkpoint_freq // config.n_envs, 1),

@@ -10,8 +10,10 @@ from pathlib import Path
 from typing import Any
 
 import qcar_gym
+from agents.distillation import DistillationConfig
 from agents.experiment.checks import check_env_kwargs, check_options
 from agents.experiment.folders import ResumePoint, RunFolder, _now, _same_folder, check_folder
+from agents.experiment.randomization import Randomization
 from agents.policy import CONFIG_FILE
 from agents.training import (
     VALIDATION_SCENARIOS,
@@ -101,6 +103,14 @@ class RunConfig:
             raise ValueError(
                 f"--timesteps {total} is the total of the run, and {str(point.model)!r} has "
                 f"{point.num_timesteps} steps already: give a larger total to train on"
+            )
+        DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
+        randomization = Randomization.from_entry(entry.get("randomize"))
+        if randomization is not None and n_envs % len(randomization.groups()):
+            groups = len(randomization.groups())
+            raise ValueError(
+                f"n_envs = {n_envs} cars do not divide into the {groups} groups of randomize "
+                f"{randomization.as_dict()}: use a multiple of {groups}"
             )
         model_kwargs, notes = _fit_batch_size(algo, model_arguments(algo, entry), n_envs)
         config = cls(

@@ -32,6 +32,7 @@ from qcar_gym.files import append_line, check_unlocked
 
 TENSORBOARD_DIR = "tb"
 EVALUATIONS_FILE = "evaluations.npz"
+VALIDATIONS_FILE = "validations.csv"
 RUNS_LOG = "runs.jsonl"
 CHECKPOINT_NAME = re.compile(rf"{re.escape(Path(MODEL_FILE).stem)}_(\d+)_steps\.zip")
 
@@ -42,6 +43,8 @@ RUN_FILES = {
     f"{BEST_DIR}/": "the model with the best return on the validation scenarios, its config",
     f"{CHECKPOINTS_DIR}/": "periodic checkpoints model_<n>_steps.zip and their normalisers",
     EVALUATIONS_FILE: "the validation log (SB3's EvalCallback layout), continued on resume",
+    VALIDATIONS_FILE: "per validation: env steps, wall time [s], mean return, mean d/d_ideal "
+    "and slip error, d/d_ideal per surface (the learning curve)",
     RUNS_LOG: "one JSON line at the start and at the end of every attempt",
     f"{TENSORBOARD_DIR}/": "TensorBoard logs when tensorboard is installed (--no-tb: none)",
 }
@@ -76,6 +79,10 @@ class RunFolder:
     @property
     def evaluations(self) -> Path:
         return self.path / EVALUATIONS_FILE
+
+    @property
+    def validations(self) -> Path:
+        return self.path / VALIDATIONS_FILE
 
     @property
     def tensorboard(self) -> Path:

@@ -15,11 +15,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv
 
+from agents.distillation import DistillationConfig, distill
 from agents.experiment.builders import build_envs, build_model
 from agents.experiment.callbacks import EvaluationLog, SignalStop
 from agents.experiment.config import RunConfig
 from agents.experiment.folders import _now, check_folder, check_resume_unchanged
-from agents.training import save_json
+from agents.experiment.randomization import Randomization
+from agents.training import frame_stack, save_json
 from qcar_gym.files import locked_folder, remove_temporaries
 
 
@@ -91,6 +93,19 @@ class RunResult:
         return 128 + self.stop_signal if self.stop_signal is not None else 0
 
 
+def freeze_normalizer(model: BaseAlgorithm) -> None:
+    """Stop the training normaliser's statistics where they are.
+
+    The distilled actor was fitted to observations normalised with these statistics; letting
+    the policy-gradient rollouts move them (their exploration visits other states) shifts every
+    input of the actor, and in our runs that alone undid the warm start within 65k steps with
+    the learning rate at 0 (validation return -0.22 → -2.44); frozen, PPO improves on it.
+    """
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.training = False
+
+
 class Experiment:
     """A configured run with its envs and model; :meth:`run` trains and writes the folder."""
 
@@ -139,6 +154,8 @@ class Experiment:
             own = _package().build_callbacks(config, self.eval_env, self.history, record=record)
             callbacks = CallbackList([own, stop])
             start = time.perf_counter()
+            if config.resume is None:
+                self._distill(progress)
             interrupted = learn(
                 self.model,
                 config.timesteps - start_steps,
@@ -158,6 +175,29 @@ class Experiment:
             save_json(folder.config, {**record, **result.record()})  # after the model files
             folder.log_attempt("end", **result.record(), start_timesteps=start_steps)
         return result
+
+    def _distill(self, progress: bool) -> None:
+        """The teacher-student warm start of the hyperparameters' ``distill`` entry, if any
+        (:mod:`agents.distillation`); its rounds go to runs.jsonl. The observation normaliser
+        is frozen afterwards (:func:`freeze_normalizer`)."""
+        config = self.config
+        settings = DistillationConfig.from_entry(config.hyperparams.get("distill"))
+        if settings is None:
+            return
+        randomization = Randomization.from_entry(config.hyperparams.get("randomize"))
+        records = distill(
+            self.model,
+            config.env_kwargs,
+            settings,
+            normalizer=self.model.get_vec_normalize_env(),
+            frames=frame_stack(config.hyperparams),
+            groups=randomization.groups() if randomization else ({},),
+            seed=config.seed,
+            progress=progress,
+        )
+        for record in records:
+            self.folder.log_attempt("distillation", **record)
+        freeze_normalizer(self.model)
 
     def _attempt(self, start_steps: int) -> dict[str, Any]:
         """What runs.jsonl records of an attempt at its start."""

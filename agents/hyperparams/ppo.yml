@@ -1,27 +1,40 @@
-# PPO for QuarterCarBrake-v0, in the RL Baselines3 Zoo layout (keyed by env id).
+# PPO for QuarterCarBrake-v0, full observation, in the RL Baselines3 Zoo layout (keyed by env id).
 # Runs unchanged under `train.py` and the Zoo (`python -m rl_zoo3.train --gym-packages qcar_gym`).
 # `policy_kwargs`, `normalize` and `env_kwargs` are YAML mappings, never Python strings (nothing
-# here is evaluated). The activation is SB3's default for PPO (Tanh, ActorCriticPolicy): an
-# `activation_fn` name here works with train.py but reaches torch as a string under the Zoo.
+# here is evaluated). The activation is SB3's default for PPO (Tanh, ActorCriticPolicy).
+#
+# How the shipped policy is trained (README "The learned ABS"):
+# * the env: 4 ms control (at 10 ms even the slip oracle loses 6 % on dry asphalt), every μ_n
+#   the env accepts drawn log-uniformly (`random_wide`: a third of the stops ice-like), and the
+#   log action mapping (an action step moves the torque by the same share on ice as on dry);
+# * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file):
+#   the privileged slip oracle teaches the actor by DAgger first (agents/distillation.py), then
+#   PPO fine-tunes it on the env's reward with a small learning rate and the observation
+#   normaliser frozen at the distilled statistics.
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
-  n_timesteps: !!float 10e6
+  n_timesteps: !!float 4e6
   policy: MlpPolicy
+  frame_stack: 4
   n_envs: 128
-  n_steps: 128
-  batch_size: 4096
-  n_epochs: 10
-  learning_rate: lin_2e-4
-  gamma: 0.98
-  gae_lambda: 0.92
-  clip_range: 0.2
+  n_steps: 256
+  batch_size: 8192
+  n_epochs: 5
+  learning_rate: !!float 1e-5
+  gamma: 0.992
+  gae_lambda: 0.967
+  clip_range: 0.1
   ent_coef: 0.0
   max_grad_norm: 0.5
   normalize:
     norm_obs: true
     norm_reward: true
   policy_kwargs:
-    net_arch: [64, 64]
-    log_std_init: -1.5
+    net_arch: [128, 128]
+    log_std_init: -2.5
   env_kwargs:
-    control_period: 0.01
+    control_period: 0.004
+    surface: random_wide
+    action_mapping: log
+qcar-gym:
+  distill: {rounds: 12, steps: 150000}

@@ -267,3 +267,81 @@ def test_save_run_files_skips_a_missing_or_unwanted_normaliser(tmp_path):
     assert [p.name for p in (tmp_path / "plain").iterdir()] == ["model.zip"]
     save_run_files(_tiny_model(normalize=True), tmp_path / "no_normalizer", normalizer_name=None)
     assert [p.name for p in (tmp_path / "no_normalizer").iterdir()] == ["model.zip"]
+
+
+def test_the_tiny_run_logs_each_validation_in_validations_csv(tiny_run):
+    out, _ = tiny_run
+    lines = (out / "validations.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:5] == ["timesteps", "wall_time_s", "mean_return", "distance_ratio", "slip_error"]
+    assert header[5:] == [f"distance_ratio_{s}" for s in ("dry", "wet", "snow", "ice")]
+    assert len(lines) == 2  # one validation, at step 512
+    values = dict(zip(header, map(float, lines[1].split(",")), strict=True))
+    assert values["timesteps"] == 512 and values["wall_time_s"] > 0.0
+    log = np.load(out / "evaluations.npz")
+    assert values["mean_return"] == pytest.approx(float(log["results"][-1].mean()), rel=1e-6)
+    surfaces = [values[f"distance_ratio_{s}"] for s in ("dry", "wet", "snow", "ice")]
+    assert values["distance_ratio"] == pytest.approx(np.mean(surfaces))  # 2 stops per surface
+    assert all(ratio > 0.9 for ratio in surfaces)  # a real stop never beats d_ideal by 10 %
+
+
+def test_a_frame_stacked_run_trains_and_its_policy_stacks_like_vecframestack(tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
+    from agents.policy import load_policy
+    from qcar_gym.envs import QuarterCarBrakeEnv
+
+    hyperparams = tmp_path / "stacked.yml"
+    hyperparams.write_text(
+        TINY_YAML.replace("  n_envs: 2\n", "  n_envs: 2\n  frame_stack: 3\n").replace(
+            "observation: full", "observation: sensors"
+        )
+    )
+    out = tmp_path / "run"
+    config = RunConfig.from_options(hyperparams=hyperparams, out=out, eval_freq=512)
+    Experiment.create(config).run(progress=False)
+    policy = load_policy(out)
+    assert policy.frame_stack == 3
+    assert policy.model.observation_space.shape == (3 * 4,)
+    # the policy's own stack against SB3's VecFrameStack over the normalised observations
+    env = QuarterCarBrakeEnv(**policy.env_kwargs)
+    stacked = VecFrameStack(DummyVecEnv([lambda: QuarterCarBrakeEnv(**policy.env_kwargs)]), 3)
+    stacked.seed(5)
+    reference = stacked.reset()
+    obs, _ = env.reset(seed=5)
+    state, start = None, True
+    for k in range(6):
+        action, state = policy.predict(obs, state, np.array([start]))
+        raw_frames, own_frames = reference[0].reshape(3, 4), state.reshape(3, 4)
+        for j in range(3):
+            if j < 2 - k:  # before the first observation: zeros, as in VecFrameStack
+                assert not own_frames[j].any() and not raw_frames[j].any()
+            else:
+                normalised = policy.normalizer.normalize_obs(raw_frames[j])
+                np.testing.assert_allclose(own_frames[j], normalised, atol=1e-6)
+        obs, *_ = env.step(action)
+        reference, *_ = stacked.step(action[None])
+        start = False
+
+
+def test_a_policy_runs_on_an_env_with_a_lag_it_was_not_trained_with(tiny_run):
+    """The adapter reads the training channels by name; the actuator channel is left out."""
+    from agents.policy import ChannelAdapter, load_policy
+    from qcar_gym.envs import QuarterCarBrakeEnv
+
+    out, _ = tiny_run
+    policy = load_policy(out)
+    plain = QuarterCarBrakeEnv(**policy.env_kwargs)
+    assert policy.for_env(plain) is policy
+    lagged = QuarterCarBrakeEnv(**policy.env_kwargs, actuator_time_constant=0.02)
+    adapter = policy.for_env(lagged)
+    assert isinstance(adapter, ChannelAdapter)
+    obs, _ = lagged.reset(seed=2)
+    assert obs.shape == (7,)
+    for _ in range(5):
+        ours, _ = adapter.predict(obs)
+        np.testing.assert_array_equal(ours, policy.predict(obs[:6])[0])
+        obs, *_ = lagged.step(ours)
+    sensors = QuarterCarBrakeEnv(observation="sensors", control_period=0.01)
+    with pytest.raises(ValueError, match="reads the observation channel 'vehicle_speed'"):
+        policy.for_env(sensors)

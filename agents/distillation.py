@@ -1,0 +1,305 @@
+"""Teacher-student distillation: the privileged slip oracle teaches a policy that sees only its
+observation (DAgger), before the policy is trained on the env's reward.
+
+The teacher is :class:`agents.OracleSlipController`, which reads the true slip λ and the slip
+at the friction peak λ* from the simulator: what no sensor measures. The student is the actor
+of an SB3 policy (its ``mlp_extractor`` policy branch and ``action_net``) on the observation
+the env gives (normalised as in training, and stacked when ``frame_stack`` > 1). DAgger (Ross,
+Gordon & Bagnell, AISTATS 2011): round 0 lets the teacher drive and records its actions; every
+later round lets the student drive, records what the teacher would have done in the states the
+student reaches, and refits the student on everything recorded so far. This is the "learning
+by cheating" / privileged-teacher scheme of Chen et al. (CoRL 2019) and Lee et al. (Science
+Robotics 2020), here with an exact teacher. The critic is then fitted to the student's returns
+so that the policy-gradient training that follows starts from a consistent value function.
+
+A hyperparameter file asks for it in its ``qcar-gym`` section (ignored by the RL Zoo)::
+
+    qcar-gym:
+      distill: {rounds: 4, steps: 150000}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from qcar_gym import reporting
+
+
+@dataclass(frozen=True)
+class DistillationConfig:
+    """Settings of :func:`distill`; every count ≥ 1, the rates > 0."""
+
+    rounds: int = 4  # DAgger rounds; round 0 lets the teacher drive
+    steps: int = 150_000  # control periods recorded per round (over all envs)
+    envs: int = 16  # single envs stepped side by side
+    epochs: int = 4  # passes over the data after each round
+    batch_size: int = 2048
+    learning_rate: float = 1e-3  # Adam, for the actor and the critic fit
+    gamma: float | None = None  # discount of the critic fit; None: the algorithm's
+
+    @classmethod
+    def from_entry(cls, entry: Any) -> DistillationConfig | None:
+        """The ``distill`` entry (None: no distillation); ``ValueError`` naming a bad key or
+        value."""
+        if entry is None or entry is False:
+            return None
+        if entry is True:
+            return cls()
+        if not isinstance(entry, Mapping):
+            raise ValueError(f"distill = {entry!r} must be a mapping, true or absent")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(entry) - known)
+        if unknown:
+            raise ValueError(f"distill: unknown key(s) {unknown}; allowed: {sorted(known)}")
+        config = cls(**dict(entry))
+        for f in fields(cls):
+            value = getattr(config, f.name)
+            if f.name == "gamma":
+                if value is not None and not (0.0 < float(value) <= 1.0):
+                    raise ValueError(f"distill: gamma = {value!r} must lie in (0, 1]")
+                continue
+            whole = f.name != "learning_rate"
+            bad = isinstance(value, bool) or not isinstance(value, (int, float))
+            bad = bad or (whole and not isinstance(value, int)) or not value > 0
+            if bad:
+                kind = "a whole number ≥ 1" if whole else "a number > 0"
+                raise ValueError(f"distill: {f.name} = {value!r} must be {kind}")
+        return config
+
+
+class _Stacks:
+    """The last ``frames`` normalised observations of each env, as ``VecFrameStack`` keeps them."""
+
+    def __init__(self, n: int, width: int, frames: int):
+        self.width = width
+        self.data = np.zeros((n, width * frames), dtype=np.float32)
+
+    def start(self, i: int, obs: np.ndarray) -> None:
+        self.data[i] = 0.0
+        self.data[i, -self.width :] = obs
+
+    def push(self, i: int, obs: np.ndarray) -> None:
+        self.data[i] = np.roll(self.data[i], -self.width)
+        self.data[i, -self.width :] = obs
+
+
+def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
+    """The actor's mean actions (the deterministic ones), clipped to [-1, 1]."""
+    import torch
+
+    with torch.no_grad():
+        tensor = torch.as_tensor(obs, dtype=torch.float32)
+        features = policy.extract_features(tensor, policy.pi_features_extractor)
+        mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    return np.clip(mean.numpy(), -1.0, 1.0)
+
+
+def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, seed: int) -> float:
+    """Least squares of the actor's mean action on the teacher's; the last epoch's mean loss."""
+    import torch
+
+    params = [
+        *policy.pi_features_extractor.parameters(),
+        *policy.mlp_extractor.policy_net.parameters(),
+        *policy.action_net.parameters(),
+    ]
+    optimizer = torch.optim.Adam(params, lr=config.learning_rate)
+    rng = np.random.default_rng(seed)
+    xs, ys = torch.as_tensor(x), torch.as_tensor(y)
+    loss_sum = math.nan
+    for _ in range(config.epochs):
+        order = torch.as_tensor(rng.permutation(len(x)))
+        loss_sum, batches = 0.0, 0
+        for start in range(0, len(x), config.batch_size):
+            index = order[start : start + config.batch_size]
+            features = policy.extract_features(xs[index], policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            loss = torch.mean((mean - ys[index]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            loss_sum += float(loss.detach())
+            batches += 1
+        loss_sum /= max(batches, 1)
+    return loss_sum
+
+
+def _fit_critic(
+    policy: Any,
+    x: np.ndarray,
+    returns: np.ndarray,
+    config: DistillationConfig,
+    seed: int,
+) -> float:
+    """Least squares of the critic on the discounted returns of the student's round."""
+    import torch
+
+    params = [
+        *policy.vf_features_extractor.parameters(),
+        *policy.mlp_extractor.value_net.parameters(),
+        *policy.value_net.parameters(),
+    ]
+    optimizer = torch.optim.Adam(params, lr=config.learning_rate)
+    rng = np.random.default_rng(seed)
+    xs, ys = torch.as_tensor(x), torch.as_tensor(returns[:, None].astype(np.float32))
+    loss_sum = math.nan
+    for _ in range(config.epochs):
+        order = torch.as_tensor(rng.permutation(len(x)))
+        loss_sum, batches = 0.0, 0
+        for start in range(0, len(x), config.batch_size):
+            index = order[start : start + config.batch_size]
+            features = policy.extract_features(xs[index], policy.vf_features_extractor)
+            value = policy.value_net(policy.mlp_extractor.forward_critic(features))
+            loss = torch.mean((value - ys[index]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            loss_sum += float(loss.detach())
+            batches += 1
+        loss_sum /= max(batches, 1)
+    return loss_sum
+
+
+def _discounted(rewards: list[list[float]], gamma: float) -> np.ndarray:
+    """Discounted return from every step of each episode (the episode's own steps only)."""
+    out = []
+    for episode in rewards:
+        g, tail = 0.0, []
+        for r in reversed(episode):
+            g = r + gamma * g
+            tail.append(g)
+        out += tail[::-1]
+    return np.asarray(out, dtype=np.float64)
+
+
+def distill(
+    model: Any,
+    env_kwargs: Mapping[str, Any],
+    config: DistillationConfig,
+    *,
+    normalizer: Any = None,
+    frames: int = 1,
+    groups: Sequence[Mapping[str, Any]] = ({},),
+    seed: int = 0,
+    progress: bool = True,
+) -> list[dict[str, float]]:
+    """Distil the slip oracle into ``model``'s actor (in place), then fit its critic.
+
+    Args:
+        model: an SB3 on-policy model with an ``ActorCriticPolicy`` (PPO).
+        env_kwargs: the training env's arguments; each env adds one of ``groups`` (the
+            randomised arguments, dealt out in turn).
+        config: rounds, steps and the fit's settings.
+        normalizer: the training ``VecNormalize`` (or None): its observation statistics are
+            updated with round 0's observations and used for every observation; its reward
+            statistics scale the critic's targets as in training.
+        frames: observations the policy sees at once (``frame_stack``).
+        seed: seed of the envs and the shuffling.
+        progress: show a progress bar over the recorded steps.
+
+    Returns:
+        One record per round: ``round``, ``samples``, ``loss`` (mean squared action error of the
+        fit), ``teacher_share`` (1 in round 0, then 0) and ``student_action_error`` (RMS
+        difference between the student's and the teacher's actions in the states of the round).
+    """
+    from agents.baselines import OracleSlipController
+    from qcar_gym.envs import QuarterCarBrakeEnv
+
+    envs = [
+        QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
+    ]
+    teachers = [OracleSlipController(env) for env in envs]
+    width = envs[0].observation_space.shape[0]
+    gamma = config.gamma if config.gamma is not None else float(getattr(model, "gamma", 0.99))
+    policy = model.policy
+    policy.set_training_mode(False)
+
+    def normalised(raw: np.ndarray) -> np.ndarray:
+        if normalizer is None or not normalizer.norm_obs:
+            return raw.astype(np.float32)
+        return normalizer.normalize_obs(raw).astype(np.float32)
+
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    records = []
+    total = config.rounds * config.steps
+    with reporting.progress(total, "distilling the oracle", disable=not progress) as bar:
+        for round_ in range(config.rounds):
+            teacher_drives = round_ == 0
+            raw = np.stack(
+                [env.reset(seed=seed + 7919 * round_ + i)[0] for i, env in enumerate(envs)]
+            )
+            starts = np.ones(len(envs), dtype=bool)
+            if normalizer is not None and teacher_drives:
+                normalizer.obs_rms.update(raw)
+            stacks = _Stacks(len(envs), width, frames)
+            for i in range(len(envs)):
+                stacks.start(i, normalised(raw[i]))
+            round_x, round_y, errors = [], [], []
+            episode_rewards: list[list[float]] = [[] for _ in envs]
+            done_rewards: list[list[float]] = []
+            done_x: list[np.ndarray] = []
+            episode_x: list[list[np.ndarray]] = [[] for _ in envs]
+            running = np.zeros(len(envs))  # VecNormalize's discounted return, for its reward scale
+            steps = 0
+            while steps < config.steps:
+                student = _student_actions(policy, stacks.data)
+                teacher = np.stack(
+                    [t.predict(raw[i], episode_start=starts[i])[0] for i, t in enumerate(teachers)]
+                )
+                round_x.append(stacks.data.copy())
+                round_y.append(teacher.astype(np.float32))
+                errors.append(np.mean((student - teacher) ** 2))
+                actions = teacher if teacher_drives else student
+                new_raw = np.empty_like(raw)
+                for i, env in enumerate(envs):
+                    obs, reward, terminated, truncated, _ = env.step(actions[i])
+                    episode_x[i].append(stacks.data[i].copy())
+                    episode_rewards[i].append(float(reward))
+                    running[i] = running[i] * gamma + float(reward)
+                    starts[i] = terminated or truncated
+                    if starts[i]:
+                        done_rewards.append(episode_rewards[i])
+                        done_x += episode_x[i]
+                        episode_rewards[i], episode_x[i] = [], []
+                        obs, _ = env.reset()
+                        new_raw[i] = obs
+                        stacks.start(i, normalised(obs))
+                    else:
+                        new_raw[i] = obs
+                        stacks.push(i, normalised(obs))
+                if normalizer is not None and teacher_drives:
+                    normalizer.obs_rms.update(new_raw)
+                    normalizer.ret_rms.update(running)
+                running[starts] = 0.0
+                raw = new_raw
+                steps += len(envs)
+                bar.advance(len(envs))
+            xs.append(np.concatenate(round_x))
+            ys.append(np.concatenate(round_y))
+            policy.set_training_mode(True)
+            loss = _fit(policy, np.concatenate(xs), np.concatenate(ys), config, seed + round_)
+            if not teacher_drives and done_rewards:
+                returns = _discounted(done_rewards, gamma)
+                if normalizer is not None and normalizer.norm_reward:
+                    returns = returns / np.sqrt(normalizer.ret_rms.var + normalizer.epsilon)
+                _fit_critic(policy, np.stack(done_x), returns, config, seed + round_)
+            policy.set_training_mode(False)
+            records.append(
+                {
+                    "round": round_,
+                    "samples": int(sum(len(x) for x in xs)),
+                    "loss": loss,
+                    "teacher_share": 1.0 if teacher_drives else 0.0,
+                    "student_action_error": float(np.sqrt(np.mean(errors))),
+                }
+            )
+    for env in envs:
+        env.close()
+    policy.set_training_mode(True)
+    return records

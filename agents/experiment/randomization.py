@@ -1,0 +1,195 @@
+"""Domain randomisation of the training env: groups of cars with other sensor noise and lag.
+
+The compiled batched env gives all its cars one configuration, so a randomised training env is
+a :class:`GroupedVecEnv`: one batched env per combination of the randomised values, each with
+an equal share of the cars, stepped one after the other and seen by SB3 as one ``VecEnv``.
+A hyperparameter entry asks for it with ``randomize`` (a mapping of env argument to the list of
+values; every combination is one group), e.g.::
+
+    randomize:
+      sensor_noise: [0.0, 0.01, 0.02, 0.03]
+      actuator_time_constant: [0.005, 0.01, 0.02, 0.03]
+
+gives 16 groups of ``n_envs / 16`` cars. Car i is seeded ``seed + i`` as in the plain batched env.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+#: The env arguments a ``randomize`` entry may vary: what a real car's sensors and brake
+#: hydraulics vary in (the observation keeps its shape across their values).
+RANDOMIZABLE = ("sensor_noise", "actuator_time_constant")
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """The randomised env arguments and their values (each a non-empty tuple)."""
+
+    values: dict[str, tuple[float, ...]]
+
+    @classmethod
+    def from_entry(cls, entry: Any) -> Randomization | None:
+        """The ``randomize`` value of a hyperparameter entry (None: no randomisation);
+        ``ValueError`` naming a bad key or value."""
+        if entry is None:
+            return None
+        if not isinstance(entry, Mapping) or not entry:
+            raise ValueError(f"randomize = {entry!r} must be a mapping of env argument to values")
+        values: dict[str, tuple[float, ...]] = {}
+        for key, options in entry.items():
+            if key not in RANDOMIZABLE:
+                raise ValueError(
+                    f"randomize: {key!r} cannot be randomised; allowed: {RANDOMIZABLE}"
+                )
+            if not isinstance(options, Sequence) or isinstance(options, str) or not options:
+                raise ValueError(f"randomize: {key} = {options!r} must be a non-empty list")
+            values[key] = tuple(float(v) for v in options)
+        lags = values.get("actuator_time_constant", ())
+        if lags and (0.0 in lags) and any(t > 0.0 for t in lags):
+            raise ValueError(
+                f"randomize: actuator_time_constant = {list(lags)} mixes 0 (no actuator) with "
+                "lags > 0, whose observation has the actuator channel too; use a small lag "
+                "such as 0.002 s instead of 0"
+            )
+        return cls(values)
+
+    def groups(self) -> list[dict[str, float]]:
+        """Every combination of the values, in order (the last key varies fastest)."""
+        keys = list(self.values)
+        return [
+            dict(zip(keys, combo, strict=True))
+            for combo in itertools.product(*self.values.values())
+        ]
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {k: list(v) for k, v in self.values.items()}
+
+
+def randomized_batched_env(
+    n_envs: int, seed: int, env_kwargs: Mapping[str, Any], randomization: Randomization
+) -> GroupedVecEnv:
+    """A :class:`GroupedVecEnv` of one batched env per group, ``n_envs`` cars in all;
+    ``ValueError`` if they do not divide evenly or a group's arguments are invalid."""
+    import qcar_gym
+
+    groups = randomization.groups()
+    if n_envs % len(groups):
+        raise ValueError(
+            f"n_envs = {n_envs} cars do not divide into the {len(groups)} groups of randomize "
+            f"{randomization.as_dict()}: use a multiple of {len(groups)}"
+        )
+    size = n_envs // len(groups)
+    envs = [
+        qcar_gym.make_batched_vec_env(size, seed=seed + g * size, **{**env_kwargs, **group})
+        for g, group in enumerate(groups)
+    ]
+    return GroupedVecEnv(envs, groups)
+
+
+class GroupedVecEnv(VecEnv):
+    """Several VecEnvs with the same spaces as one: car indices run through them in order.
+
+    ``groups[g]`` are the env arguments of ``envs[g]`` (``get_attr`` of those returns each car's
+    own value).
+    """
+
+    def __init__(self, envs: Sequence[VecEnv], groups: Sequence[Mapping[str, Any]]):
+        if not envs or len(envs) != len(groups):
+            raise ValueError("GroupedVecEnv needs one group of arguments per env, at least one")
+        first = envs[0]
+        for g, env in enumerate(envs):
+            if env.observation_space != first.observation_space:
+                raise ValueError(
+                    f"group {dict(groups[g])} has the observation space {env.observation_space},"
+                    f" not {first.observation_space} of group {dict(groups[0])}"
+                )
+        self.envs = list(envs)
+        self.groups = [dict(g) for g in groups]
+        self.bounds = np.cumsum([0, *(env.num_envs for env in envs)])
+        super().__init__(int(self.bounds[-1]), first.observation_space, first.action_space)
+
+    def _parts(self) -> list[tuple[VecEnv, slice]]:
+        return [
+            (env, slice(int(self.bounds[g]), int(self.bounds[g + 1])))
+            for g, env in enumerate(self.envs)
+        ]
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        for env, part in self._parts():
+            env.seed(None if seed is None else seed + part.start)
+        return [None if seed is None else seed + i for i in range(self.num_envs)]
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        for env, part in self._parts():
+            env.set_options(options[part] if isinstance(options, list) else options)
+
+    def reset(self) -> np.ndarray:
+        observations = []
+        for env, part in self._parts():
+            observations.append(env.reset())
+            self.reset_infos[part] = env.reset_infos
+        return np.concatenate(observations)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for env, part in self._parts():
+            env.step_async(actions[part])
+
+    def step_wait(self):
+        obs, rewards, dones, infos = [], [], [], []
+        for env, part in self._parts():
+            o, r, d, i = env.step_wait()
+            obs.append(o)
+            rewards.append(r)
+            dones.append(d)
+            infos += list(i)
+            self.reset_infos[part] = env.reset_infos
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+    def _owner(self, i: int) -> tuple[VecEnv, int]:
+        g = int(np.searchsorted(self.bounds, i, side="right")) - 1
+        return self.envs[g], i - int(self.bounds[g])
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        result = []
+        for i in self._indices(indices):
+            env, j = self._owner(i)
+            result += env.get_attr(attr_name, [j])
+        return result
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for i in self._indices(indices):
+            env, j = self._owner(i)
+            env.set_attr(attr_name, value, [j])
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any):
+        result = []
+        for i in self._indices(indices):
+            env, j = self._owner(i)
+            result += env.env_method(method_name, *args, indices=[j], **kwargs)
+        return result
+
+    def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
+        result = []
+        for i in self._indices(indices):
+            env, j = self._owner(i)
+            result += env.env_is_wrapped(wrapper_class, [j])
+        return result
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [image for env in self.envs for image in env.get_images()]

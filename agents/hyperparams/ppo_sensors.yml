@@ -1,0 +1,39 @@
+# PPO for QuarterCarBrake-v0 on the production sensors only (wheel speed, accelerometer and the
+# brake actuator's state): `python train.py --hyperparams agents/hyperparams/ppo_sensors.yml`.
+# As ppo.yml, plus: the last 16 observations (64 ms) stacked, since one sample of the wheel speed
+# says nothing of the slip; and, in the `qcar-gym` section, training cars in 16 groups of sensor
+# noise × actuator lag (agents/experiment/randomization.py), the nominal car below (noise 0.01,
+# 10 ms lag) being the validation's. The Zoo ignores that section and would train on the nominal
+# car only.
+QuarterCarBrake-v0:
+  n_timesteps: !!float 4e6
+  policy: MlpPolicy
+  frame_stack: 16
+  n_envs: 128
+  n_steps: 256
+  batch_size: 8192
+  n_epochs: 5
+  learning_rate: !!float 1e-5
+  gamma: 0.992
+  gae_lambda: 0.967
+  clip_range: 0.1
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  normalize:
+    norm_obs: true
+    norm_reward: true
+  policy_kwargs:
+    net_arch: [128, 128]
+    log_std_init: -2.5
+  env_kwargs:
+    control_period: 0.004
+    surface: random_wide
+    action_mapping: log
+    observation: sensors
+    sensor_noise: 0.01
+    actuator_time_constant: 0.01
+qcar-gym:
+  distill: {rounds: 12, steps: 150000}
+  randomize:
+    sensor_noise: [0.0, 0.01, 0.02, 0.03]
+    actuator_time_constant: [0.002, 0.01, 0.02, 0.03]

@@ -1,0 +1,72 @@
+"""agents.experiment.randomization: groups of cars with other sensor noise and actuator lag."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qcar_gym
+from agents.experiment.randomization import GroupedVecEnv, Randomization, randomized_batched_env
+
+BASE = {"control_period": 0.01, "observation": "sensors", "v0": (5.0, 15.0)}
+ENTRY = {"sensor_noise": [0.0, 0.03], "actuator_time_constant": [0.005, 0.02]}
+
+
+def test_every_combination_is_a_group():
+    groups = Randomization.from_entry(ENTRY).groups()
+    assert groups == [
+        {"sensor_noise": 0.0, "actuator_time_constant": 0.005},
+        {"sensor_noise": 0.0, "actuator_time_constant": 0.02},
+        {"sensor_noise": 0.03, "actuator_time_constant": 0.005},
+        {"sensor_noise": 0.03, "actuator_time_constant": 0.02},
+    ]
+    assert Randomization.from_entry(None) is None
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ({"road": ["flat"]}, "cannot be randomised"),
+        ({"sensor_noise": []}, "non-empty list"),
+        ({"sensor_noise": 0.01}, "non-empty list"),
+        ({"actuator_time_constant": [0.0, 0.01]}, "mixes 0"),
+        ([1, 2], "must be a mapping"),
+    ],
+)
+def test_bad_entries_are_refused(entry, message):
+    with pytest.raises(ValueError, match=message):
+        Randomization.from_entry(entry)
+
+
+def test_each_group_steps_like_its_own_batched_env():
+    """Cars 4-5 of the grouped env are the second group's batched env seeded seed + 2."""
+    grouped = randomized_batched_env(8, 7, BASE, Randomization.from_entry(ENTRY))
+    assert grouped.num_envs == 8 and len(grouped.envs) == 4
+    second = qcar_gym.make_batched_vec_env(2, seed=9, **BASE, sensor_noise=0.0,
+                                           actuator_time_constant=0.02)  # fmt: skip
+    obs, alone = grouped.reset(), second.reset()
+    np.testing.assert_array_equal(obs[2:4], alone)
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (8, 1)).astype(np.float32)
+        grouped.step_async(actions)
+        second.step_async(actions[2:4])
+        (o, r, d, _), (o2, r2, d2, _) = grouped.step_wait(), second.step_wait()
+        np.testing.assert_array_equal(o[2:4], o2)
+        np.testing.assert_array_equal(r[2:4], r2)
+        np.testing.assert_array_equal(d[2:4], d2)
+    assert grouped.get_attr("sensor_noise") == [0.0] * 4 + [0.03] * 4
+    assert grouped.get_attr("actuator_time_constant", [0, 3]) == [0.005, 0.02]
+    grouped.close()
+
+
+def test_cars_must_divide_into_the_groups():
+    with pytest.raises(ValueError, match="use a multiple of 4"):
+        randomized_batched_env(6, 0, BASE, Randomization.from_entry(ENTRY))
+
+
+def test_groups_must_share_the_observation_space():
+    full = qcar_gym.make_batched_vec_env(1, **{**BASE, "observation": "full"})
+    sensors = qcar_gym.make_batched_vec_env(1, **BASE)
+    with pytest.raises(ValueError, match="observation space"):
+        GroupedVecEnv([sensors, full], [{}, {"observation": "full"}])
