@@ -24,7 +24,7 @@ def _sources(*folders: str) -> list[Path]:
     return [p for folder in folders for p in (ROOT / folder).rglob("*.py")]
 
 
-SCRIPTS = [ROOT / "train.py", ROOT / "evaluate.py"]
+SCRIPTS = [ROOT / "train.py", ROOT / "evaluate.py", ROOT / "sweep.py"]
 
 
 def test_only_the_env_layer_imports_the_kernel():

@@ -74,7 +74,7 @@ def test_pyproject_core_is_the_env_and_train_the_training_stack():
     extras = PYPROJECT["project"]["optional-dependencies"]
     assert set(_requirements(extras["train"])) == TRAIN
     dev = [Requirement(text) for text in extras["dev"]]
-    assert any(r.name == "qcar-gym" and r.extras == {"train", "test"} for r in dev)
+    assert any(r.name == "qcar-gym" and r.extras == {"train", "test", "tune"} for r in dev)
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +149,7 @@ def test_the_wheel_declares_core_and_extras_and_ships_the_data_files(distributio
         metadata = email.parser.Parser().parsestr(archive.read(metadata_name).decode())
 
     assert metadata["License-Expression"] == "MIT"
-    assert set(metadata.get_all("Provides-Extra")) == {"train", "test", "dev"}
+    assert set(metadata.get_all("Provides-Extra")) == {"train", "test", "dev", "tune"}
     declared = [Requirement(text) for text in metadata.get_all("Requires-Dist")]
     core = {r.name: r for r in declared if r.marker is None}
     train = {r.name: r for r in declared if r.marker and r.marker.evaluate({"extra": "train"})}
@@ -167,11 +167,13 @@ def test_the_wheel_declares_core_and_extras_and_ships_the_data_files(distributio
     shipped = {
         f"{dist_info}licenses/LICENSE",
         "qcar_gym/py.typed",
-        *(f"agents/hyperparams/{algo}.yml" for algo in ("ppo", "sac", "td3")),
+        *(f"agents/hyperparams/{algo}.yml" for algo in ("ppo", "sac", "td3", "ppo_sensors")),
+        *(f"agents/hyperparams/{algo}_space.yml" for algo in ("ppo", "sac", "td3")),
         *_tree_files("agents/pretrained"),
     }
     assert shipped - names == set()
-    assert not any(n.startswith("tests/") or n in ("train.py", "evaluate.py") for n in names)
+    scripts = ("train.py", "evaluate.py", "sweep.py")
+    assert not any(n.startswith("tests/") or n in scripts for n in names)
 
 
 def test_the_registration_has_no_step_limit_so_make_adds_no_time_limit():
