@@ -1,4 +1,5 @@
-"""Robustness study of the rule-based ABS: ``python benchmarks/bench_rule_based_abs.py``.
+"""Robustness study of the rule-based ABS: ``python benchmarks/bench_rule_based_abs.py``;
+``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead.
 
 Every cell of a grid of surfaces μ_n, initial speeds, roads, sensor-noise levels and actuator
 lags (plus μ-jump stops) is braked twice from the same reset (same seed: same road and noise
@@ -126,12 +127,55 @@ def make_env(cell: Cell, speed_scale_kmh: float, noise: float) -> QuarterCarBrak
     )
 
 
+def make_controller(name: str, model: str | None) -> Callable[[Cell, float], tuple[Any, Any]]:
+    """``make(cell, speed_scale_kmh) -> (env, controller)`` for ``--controller``: the rule-based
+    ABS on the sensors, or a trained policy (``policy``: the shipped full-observation one,
+    ``policy_sensors``: the sensors one, or ``--model``) on its own env arguments with the
+    cell's noise, lag and the v0 range up to the speed scale (the policy reads its channels
+    rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale)."""
+    if name == "rule_based":
+
+        def rule(cell: Cell, scale: float) -> tuple[Any, Any]:
+            env = make_env(cell, scale, cell.noise)
+            return env, RuleBasedABS(env)
+
+        return rule
+    from agents.policy import load_policy
+
+    policy = load_policy(model or ("sensors" if name == "policy_sensors" else None))
+
+    def trained(cell: Cell, scale: float) -> tuple[Any, Any]:
+        env = QuarterCarBrakeEnv(
+            **{
+                **policy.env_kwargs,
+                "v0": (cell.speed_kmh / 3.6, scale / 3.6),
+                "sensor_noise": cell.noise,
+                "actuator_time_constant": cell.lag,
+                "max_episode_time": MAX_EPISODE_TIME,
+            }
+        )
+        return env, policy.for_env(env)
+
+    return trained
+
+
+CONTROLLERS = {
+    "rule_based": "Rule-based ABS",
+    "policy": "Policy",
+    "policy_sensors": "Sensors policy",
+}
+
+
 def run_cell(
-    cell: Cell, seed: int, speed_scale_kmh: float, locked: Callable[[Cell], float]
+    cell: Cell,
+    seed: int,
+    speed_scale_kmh: float,
+    locked: Callable[[Cell], float],
+    make: Callable[[Cell, float], tuple[Any, Any]] | None = None,
 ) -> dict[str, Any]:
-    """The ABS stop of ``cell`` against the locked wheel's (``locked(cell)``, cached)."""
-    env = make_env(cell, speed_scale_kmh, cell.noise)
-    controller = RuleBasedABS(env)
+    """The controller's stop of ``cell`` against the locked wheel's (``locked(cell)``,
+    cached); ``make`` builds env and controller (default: the rule-based ABS)."""
+    env, controller = (make or make_controller("rule_based", None))(cell, speed_scale_kmh)
     final = stop(env, controller, seed, cell.options())
     distance = final["stopping_distance"]
     return {
@@ -140,7 +184,7 @@ def run_cell(
         "d_locked": locked(cell),
         "d_ideal": final["d_ideal"],
         "terminated": final["terminated"],
-        "fail_safe": controller.fail_safe,
+        "fail_safe": getattr(controller, "fail_safe", ""),
     }
 
 
@@ -187,7 +231,7 @@ COLUMNS = [
 ]  # fmt: skip
 
 
-def print_tables(rows: list[dict[str, Any]], plain: bool) -> None:
+def print_tables(rows: list[dict[str, Any]], plain: bool, label: str = "Rule-based ABS") -> None:
     plain_rows = [r for r in rows if r["jump"] is None]
     jump_rows = [r for r in rows if r["jump"] is not None]
     for key, title in (
@@ -197,16 +241,16 @@ def print_tables(rows: list[dict[str, Any]], plain: bool) -> None:
         values = sorted({r[key] for r in plain_rows})
         table = [summary_row(f"{v:g}" if not isinstance(v, str) else v,
                              [r for r in plain_rows if r[key] == v]) for v in values]  # fmt: skip
-        print_table(f"Rule-based ABS by {title}", [title, *COLUMNS[1:]], table, plain=plain)
+        print_table(f"{label} by {title}", [title, *COLUMNS[1:]], table, plain=plain)
     if jump_rows:
         labels = sorted({_jump_label(r) for r in jump_rows})
         table = [
             summary_row(label, [r for r in jump_rows if _jump_label(r) == label])
             for label in labels
         ]
-        print_table("Rule-based ABS on μ-jumps (flat road)", ["μ-jump", *COLUMNS[1:]], table,
+        print_table(f"{label} on μ-jumps (flat road)", ["μ-jump", *COLUMNS[1:]], table,
                     plain=plain)  # fmt: skip
-    print_table("Rule-based ABS: all stops", COLUMNS, [summary_row("all", rows)], plain=plain)
+    print_table(f"{label}: all stops", COLUMNS, [summary_row("all", rows)], plain=plain)
     reasons = Counter(r["fail_safe"] or "(cycling to the end)" for r in rows)
     print_table(
         "Why the stops ended in full braking",
@@ -241,6 +285,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--speed-scale", type=float, default=200.0, help="v0 range top of the envs [km/h]"
     )
+    parser.add_argument(
+        "--controller",
+        choices=list(CONTROLLERS),
+        default="rule_based",
+        help="the controller studied (default: %(default)s)",
+    )
+    parser.add_argument("--model", help="a policy's run folder (default: the shipped one)")
     parser.add_argument("--json", help="also write every stop to this JSON file")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -250,14 +301,15 @@ def main(argv: list[str] | None = None) -> None:
     grid, jumps = (QUICK_GRID, QUICK_JUMPS) if args.quick else (FULL_GRID, JUMPS)
     cells = [c for c in grid_cells(grid, jumps) if c.speed_kmh <= args.speed_scale]
     locked = locked_distances(args.seed, args.speed_scale)
+    make = make_controller(args.controller, args.model)
     start = time.perf_counter()
     rows = []
     with progress(len(cells), "stops", disable=args.no_progress) as bar:
         for cell in cells:
-            rows.append(run_cell(cell, args.seed, args.speed_scale, locked))
+            rows.append(run_cell(cell, args.seed, args.speed_scale, locked, make))
             bar.advance()
     print(f"{len(rows)} stops in {time.perf_counter() - start:.0f} s (seed {args.seed})")
-    print_tables(rows, args.plain)
+    print_tables(rows, args.plain, CONTROLLERS[args.controller])
     if args.json:
         write_json(args.json, {"seed": args.seed, "speed_scale_kmh": args.speed_scale,
                                "stops": rows})  # fmt: skip

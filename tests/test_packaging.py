@@ -235,8 +235,11 @@ def test_console_scripts_are_the_top_level_programs():
     import train  # the top-level script, as users run it
 
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-    assert set(scripts) == {"qcar-train", "qcar-evaluate"}
+    assert set(scripts) == {"qcar-train", "qcar-evaluate", "qcar-sweep"}
     for target in scripts.values():
         module, _, name = target.partition(":")
         assert callable(getattr(importlib.import_module(module), name))
     assert train.main is importlib.import_module("agents.cli.train").main
+    import sweep
+
+    assert sweep.main is importlib.import_module("agents.cli.sweep").main

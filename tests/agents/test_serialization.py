@@ -453,7 +453,7 @@ for path in sys.argv[1:]:
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines() == [
         "LinearSchedule(start=0.0003, end=0.0, end_fraction=1.0)",
-        "LinearSchedule(start=0.0002, end=0.0, end_fraction=1.0)",
+        "1e-05",  # the shipped policy's constant fine-tuning rate (agents/hyperparams/ppo.yml)
     ]
 
 

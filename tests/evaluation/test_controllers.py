@@ -64,7 +64,11 @@ def test_default_baselines_have_their_labels_settings_and_classes():
 def test_the_shipped_policy_is_labelled_by_its_algorithm():
     (spec,) = default_controllers(["policy"])
     assert spec.name == "policy" and spec.label == "PPO policy"
-    assert dict(spec.env_kwargs) == {"control_period": 0.01}
+    assert dict(spec.env_kwargs) == {
+        "control_period": 0.004,
+        "surface": "random_wide",
+        "action_mapping": "log",
+    }
     env = spec.make_env()
     action, _ = spec.make(env).predict(env.reset(seed=0)[0])
     assert action.shape == (1,)
@@ -73,7 +77,10 @@ def test_the_shipped_policy_is_labelled_by_its_algorithm():
 @pytest.mark.parametrize(
     "names, message",
     [
-        (["policy", "magic"], r"unknown controller 'magic'; allowed: \['policy', 'locked'"),
+        (
+            ["policy", "magic"],
+            r"unknown controller 'magic'; allowed: \['policy', 'policy_sensors', 'locked'",
+        ),
         ([], "name at least one controller"),
         (["oracle", "oracle"], r"controllers lists \['oracle'\] more than once"),
     ],
@@ -84,6 +91,6 @@ def test_default_controllers_reject_bad_names(names, message):
 
 
 def test_default_controllers_cover_every_name_and_report_a_missing_model(tmp_path):
-    assert CONTROLLER_NAMES == ("policy", "locked", "rule_based", "oracle")
+    assert CONTROLLER_NAMES == ("policy", "policy_sensors", "locked", "rule_based", "oracle")
     with pytest.raises(PolicyLoadError, match="does not exist"):
         default_controllers(["locked", "policy"], model_path=tmp_path / "nothing")

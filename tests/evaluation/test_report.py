@@ -95,14 +95,19 @@ def test_the_markdown_table_has_a_row_per_surface_and_controller(written, tiny_r
         f"| {locked['stopping_distance']:.1f} | {locked['adhesion_utilisation']:.3f} "
         f"| {locked['rms_slip_error']:.3f} | {locked['time_locked']:.2f} |"
     )
-    assert lines[3].startswith("| dry | slip oracle | ") and len(lines) == 4
+    assert lines[3].startswith("| dry | slip oracle | ")
+    # then the statistics table under its heading (no robustness table: it was not run)
+    assert lines[4] == "" and lines[5].startswith("**d/d_ideal over all stops")
+    assert lines[7].startswith("| controller | mean [95 % CI] | IQM [95 % CI] |")
+    assert len(lines) == 11 and "Robustness" not in text
 
 
 def test_the_terminal_tables_show_labels_and_verdicts(tiny_result, capsys):
     print_tables(tiny_result, plain=True)
     text = capsys.readouterr().out
     assert "Emergency stops: mean per surface" in text and "UN R13-H style checks" in text
-    locked_check = next(line for line in text.splitlines() if line.startswith("locked wheel  "))
+    checks = text[text.index("UN R13-H style checks") :]
+    locked_check = next(line for line in checks.splitlines() if line.startswith("locked wheel  "))
     assert "FAIL (longest lock" in locked_check
     epsilon = tiny_result.r13h["locked"]["epsilon"]["dry"]
     assert f"PASS (dry {epsilon:.2f})" in locked_check
