@@ -99,15 +99,18 @@ def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
     return np.clip(mean.numpy(), -1.0, 1.0)
 
 
-def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, seed: int) -> float:
-    """Least squares of the actor's mean action on the teacher's; the last epoch's mean loss."""
+def _least_squares(
+    params: list[Any],
+    predict: Any,
+    x: np.ndarray,
+    y: np.ndarray,
+    config: DistillationConfig,
+    seed: int,
+) -> float:
+    """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
+    squared error."""
     import torch
 
-    params = [
-        *policy.pi_features_extractor.parameters(),
-        *policy.mlp_extractor.policy_net.parameters(),
-        *policy.action_net.parameters(),
-    ]
     optimizer = torch.optim.Adam(params, lr=config.learning_rate)
     rng = np.random.default_rng(seed)
     xs, ys = torch.as_tensor(x), torch.as_tensor(y)
@@ -117,9 +120,7 @@ def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, 
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]
-            features = policy.extract_features(xs[index], policy.pi_features_extractor)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-            loss = torch.mean((mean - ys[index]) ** 2)
+            loss = torch.mean((predict(xs[index]) - ys[index]) ** 2)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -129,40 +130,37 @@ def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, 
     return loss_sum
 
 
+def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, seed: int) -> float:
+    """Least squares of the actor's mean action on the teacher's."""
+
+    def mean_action(obs: Any) -> Any:
+        features = policy.extract_features(obs, policy.pi_features_extractor)
+        return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+    params = [
+        *policy.pi_features_extractor.parameters(),
+        *policy.mlp_extractor.policy_net.parameters(),
+        *policy.action_net.parameters(),
+    ]
+    return _least_squares(params, mean_action, x, y, config, seed)
+
+
 def _fit_critic(
-    policy: Any,
-    x: np.ndarray,
-    returns: np.ndarray,
-    config: DistillationConfig,
-    seed: int,
+    policy: Any, x: np.ndarray, returns: np.ndarray, config: DistillationConfig, seed: int
 ) -> float:
     """Least squares of the critic on the discounted returns of the student's round."""
-    import torch
+
+    def value(obs: Any) -> Any:
+        features = policy.extract_features(obs, policy.vf_features_extractor)
+        return policy.value_net(policy.mlp_extractor.forward_critic(features))
 
     params = [
         *policy.vf_features_extractor.parameters(),
         *policy.mlp_extractor.value_net.parameters(),
         *policy.value_net.parameters(),
     ]
-    optimizer = torch.optim.Adam(params, lr=config.learning_rate)
-    rng = np.random.default_rng(seed)
-    xs, ys = torch.as_tensor(x), torch.as_tensor(returns[:, None].astype(np.float32))
-    loss_sum = math.nan
-    for _ in range(config.epochs):
-        order = torch.as_tensor(rng.permutation(len(x)))
-        loss_sum, batches = 0.0, 0
-        for start in range(0, len(x), config.batch_size):
-            index = order[start : start + config.batch_size]
-            features = policy.extract_features(xs[index], policy.vf_features_extractor)
-            value = policy.value_net(policy.mlp_extractor.forward_critic(features))
-            loss = torch.mean((value - ys[index]) ** 2)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            loss_sum += float(loss.detach())
-            batches += 1
-        loss_sum /= max(batches, 1)
-    return loss_sum
+    targets = returns[:, None].astype(np.float32)
+    return _least_squares(params, value, x, targets, config, seed)
 
 
 def _discounted(rewards: list[list[float]], gamma: float) -> np.ndarray:

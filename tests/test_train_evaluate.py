@@ -18,8 +18,13 @@ from agents.policy import PolicyLoadError
 from agents.training import HyperparameterError, load_hyperparams
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The plumbing of train.py on plain PPO: the shipped ppo.yml would first run its 12-round
+#: distillation (minutes; tests/agents/test_distillation.py and the study test cover it).
+PLAIN = str(ROOT / "agents" / "hyperparams" / "ppo_plain.yml")
 TINY = ["--timesteps", "2048", "--n-envs", "8", "--eval-freq", "1024", "--no-progress"]
+TINY += ["--hyperparams", PLAIN]
 QUICK_GRID = ["--speeds", "50", "--surfaces", "dry,ice", "--roads", "flat", "--episodes", "1"]
+QUICK_GRID += ["--no-robustness"]
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +115,7 @@ def test_evaluate_writes_every_output(tiny_run, tmp_path):
         assert (out / name).stat().st_size > 0, name
     assert (out / "stopping_distance.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = (out / "episodes.csv").read_text().splitlines()
-    assert len(rows) == 1 + 4 * 2  # header + 4 controllers × 2 surfaces
+    assert len(rows) == 1 + 5 * 2  # header + 5 controllers (both policies) × 2 surfaces
     summary = json.loads((out / "summary.json").read_text())["summary"]
     by_key = {(e["surface"], e["controller"]): e for e in summary}
     for surface in ("dry", "ice"):
@@ -312,24 +317,47 @@ def test_off_policy_algorithms_train(tmp_path, algo):
     assert policy.config["algo"] == algo
 
 
-def test_shipped_policy_beats_the_locked_wheel_and_stays_near_the_ideal(tmp_path):
-    """The shipped policy on a slice of evaluate's grid (the full grid: README, evaluate.py)."""
-    out = tmp_path / "shipped"
-    grid = ["--speeds", "80,130", "--roads", "flat,iso_b", "--episodes", "1"]
-    assert (
-        evaluate.main([*grid, "--controllers", "policy,locked", "--out", str(out), "--no-progress"])
-        == 0
-    )
+def _slice(tmp_path, controllers: str, *conditions: str) -> tuple[dict, list, dict]:
+    """The controllers on a slice of evaluate's grid (80 and 130 km/h, both roads, one seed):
+    (stopping distance per cell and controller, the rows, r13h.json)."""
+    out = tmp_path / "slice"
+    grid = ["--speeds", "80,130", "--roads", "flat,iso_b", "--episodes", "1", "--no-robustness"]
+    options = [*grid, *conditions, "--controllers", controllers, "--out", str(out)]
+    assert evaluate.main([*options, "--no-progress"]) == 0
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     cells: dict = {}
     for row in rows:
         key = (row["surface"], row["v0_kmh"], row["road"])
         cells.setdefault(key, {})[row["controller"]] = float(row["stopping_distance"])
     assert len(cells) == 16
+    return cells, rows, json.loads((out / "r13h.json").read_text())
+
+
+@pytest.mark.slow
+def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
+    """The full-observation policy (README: the full grid and the bars of issue 10)."""
+    cells, rows, r13h = _slice(tmp_path, "policy,locked")
     for key, distances in cells.items():
         assert distances["policy"] < distances["locked"], key
     ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy"]
-    assert np.mean(ratios) <= 1.10, ratios
-    r13h = json.loads((out / "r13h.json").read_text())["policy"]
-    assert all(e >= 0.80 for e in r13h["epsilon"].values()), r13h["epsilon"]
-    assert r13h["mu_jump"]["high_to_low"]["pass"] is True
+    assert np.mean(ratios) <= 1.04, ratios
+    for surface in ("dry", "wet", "snow", "ice"):
+        own = [float(r["distance_ratio"]) for r in rows
+               if r["controller"] == "policy" and r["surface"] == surface]  # fmt: skip
+        assert np.mean(own) <= (1.05 if surface == "ice" else 1.08), (surface, own)
+    assert all(e >= 0.93 for e in r13h["policy"]["epsilon"].values()), r13h["policy"]
+    assert r13h["policy"]["mu_jump"]["high_to_low"]["pass"] is True
+    assert r13h["policy"]["mu_jump"]["low_to_high"]["pass"] is True
+
+
+@pytest.mark.slow
+def test_shipped_sensors_policy_meets_its_bars_under_noise_and_lag(tmp_path):
+    """The sensors-only policy with sensor noise 0.01 and a 10 ms actuator lag, as the rule-based
+    ABS and the locked wheel under the same conditions."""
+    conditions = ("--sensor-noise", "0.01", "--actuator-time-constant", "0.01")
+    cells, rows, r13h = _slice(tmp_path, "policy_sensors,locked,rule_based", *conditions)
+    for key, distances in cells.items():
+        assert distances["policy_sensors"] < distances["locked"], key
+    ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy_sensors"]
+    assert np.mean(ratios) <= 1.07, ratios
+    assert r13h["policy_sensors"]["mu_jump"]["high_to_low"]["pass"] is True

@@ -1,0 +1,41 @@
+"""agents.policy: the shipped policies by name and what their configurations say."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from agents.policy import (
+    PRETRAINED,
+    PRETRAINED_DIR,
+    PolicyLoadError,
+    load_policy,
+    resolve_model_path,
+)
+
+
+def test_names_select_the_shipped_policies_and_paths_stay_paths(tmp_path, monkeypatch):
+    assert resolve_model_path(None)[0] == resolve_model_path("full")[0]
+    assert resolve_model_path("full")[0].parent in (PRETRAINED_DIR, PRETRAINED_DIR / "best")
+    sensors = resolve_model_path("sensors")[0]
+    assert PRETRAINED["sensors"] in sensors.parents or sensors.parent == PRETRAINED["sensors"]
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(PolicyLoadError, match="does not exist"):
+        resolve_model_path(Path("sensors"))  # a Path is a path, not a name
+
+
+@pytest.mark.parametrize("name", ["full", "sensors"])
+def test_each_shipped_policy_says_how_it_was_trained(name):
+    policy = load_policy(name)
+    kwargs = policy.env_kwargs
+    assert kwargs.get("observation", "full") == name
+    assert kwargs["control_period"] == 0.004 and kwargs["action_mapping"] == "log"
+    if name == "sensors":
+        assert kwargs["observation"] == "sensors"
+        assert (kwargs["sensor_noise"], kwargs["actuator_time_constant"]) == (0.01, 0.01)
+        assert policy.frame_stack == 16
+        randomize = policy.config["hyperparams"]["randomize"]
+        assert set(randomize) == {"sensor_noise", "actuator_time_constant"}
+    assert policy.config["hyperparams"]["distill"]["rounds"] >= 1
+    assert policy.config["seed"] == 0  # the shipped seed (README: the seed statistics)
