@@ -93,10 +93,10 @@ def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
     import torch
 
     with torch.no_grad():
-        tensor = torch.as_tensor(obs, dtype=torch.float32)
+        tensor = torch.as_tensor(obs, dtype=torch.float32, device=policy.device)
         features = policy.extract_features(tensor, policy.pi_features_extractor)
         mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
-    return np.clip(mean.numpy(), -1.0, 1.0)
+    return np.clip(mean.cpu().numpy(), -1.0, 1.0)
 
 
 def _least_squares(
@@ -113,10 +113,11 @@ def _least_squares(
 
     optimizer = torch.optim.Adam(params, lr=config.learning_rate)
     rng = np.random.default_rng(seed)
-    xs, ys = torch.as_tensor(x), torch.as_tensor(y)
+    device = params[0].device if params else None
+    xs, ys = torch.as_tensor(x, device=device), torch.as_tensor(y, device=device)
     loss_sum = math.nan
     for _ in range(config.epochs):
-        order = torch.as_tensor(rng.permutation(len(x)))
+        order = torch.as_tensor(rng.permutation(len(x)), device=device)
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]

@@ -116,30 +116,61 @@ def train_seed(
     return json.loads((folder / "config.json").read_text())
 
 
-def evaluate_seed(folder: Path, grid: EvaluationGrid, progress: bool) -> list[dict[str, Any]]:
-    """The evaluation rows (one per stop) of the seed's ``best/`` policy on ``grid``."""
-    from agents.comparison import policy_controller
+#: Each seed's evaluation rows, kept in its folder so that a repeated study reads them back.
+EVALUATION_FILE = "grid_evaluation.csv"
 
+
+def evaluate_seed(folder: Path, grid: EvaluationGrid, progress: bool) -> list[dict[str, Any]]:
+    """The evaluation rows (one per stop) of the seed's ``best/`` policy on ``grid``, read
+    back from ``<folder>/grid_evaluation.csv`` when it holds this grid's stops, else run and
+    written there."""
+    from agents.comparison import policy_controller
+    from qcar_gym.evaluation.report import csv_bytes
+
+    saved = folder / EVALUATION_FILE
+    if saved.is_file():
+        with open(saved, newline="") as f:
+            rows = list(csv.DictReader(f))
+        cells = {(c.surface, c.speed_kmh, c.road, c.seed) for c in grid.cells()}
+        found = {(r["surface"], float(r["v0_kmh"]), r["road"], int(r["seed"])) for r in rows}
+        if found == cells and len(rows) == grid.size:
+            for row in rows:
+                row["v0_kmh"] = float(row["v0_kmh"])
+                row["distance_ratio"] = float(row["distance_ratio"])
+            return rows
     result = evaluate([policy_controller(folder)], grid, progress=progress)
+    atomic_write_bytes(saved, csv_bytes(result.rows))
     return result.rows
 
 
 def seed_statistics(runs: Sequence[SeedRun], surfaces: Sequence[str]) -> dict[str, Any]:
-    """Mean and IQM of d/d_ideal over every (seed, stop), overall and per surface, with 95 %
-    stratified-bootstrap intervals (strata: the grid cells)."""
+    """Mean and IQM of d/d_ideal over the (seed, grid cell) scores, overall and per surface,
+    with 95 % stratified-bootstrap intervals as rliable draws them: a seed's score on a cell
+    is its mean over the cell's episodes, and each resample draws seeds with replacement
+    within every cell (the strata), so the intervals carry the seed-to-seed spread."""
 
-    def interval(rows: list[dict[str, Any]]) -> dict[str, Any]:
-        scores = [r["distance_ratio"] for r in rows]
-        strata = [(r["surface"], r["v0_kmh"], r["road"]) for r in rows]
+    def scores(rows: list[dict[str, Any]], seed: int) -> dict[tuple, float]:
+        cells: dict[tuple, list[float]] = {}
+        for r in rows:
+            cells.setdefault((r["surface"], r["v0_kmh"], r["road"]), []).append(
+                float(r["distance_ratio"])
+            )
+        return {(seed, *cell): float(np.mean(v)) for cell, v in cells.items()}
+
+    table = {k: v for run in runs for k, v in scores(run.rows, run.seed).items()}
+
+    def interval(keys: list[tuple]) -> dict[str, Any]:
+        values = [table[k] for k in keys]
+        strata = [k[1:] for k in keys]
         return {
-            "mean": stratified_bootstrap(scores, strata, statistic="mean").as_dict(),
-            "iqm": stratified_bootstrap(scores, strata, statistic="iqm").as_dict(),
+            "mean": stratified_bootstrap(values, strata, statistic="mean").as_dict(),
+            "iqm": stratified_bootstrap(values, strata, statistic="iqm").as_dict(),
         }
 
-    rows = [r for run in runs for r in run.rows]
-    result: dict[str, Any] = {"all": interval(rows)}
+    keys = list(table)
+    result: dict[str, Any] = {"all": interval(keys)}
     for surface in surfaces:
-        result[surface] = interval([r for r in rows if r["surface"] == surface])
+        result[surface] = interval([k for k in keys if k[1] == surface])
     return result
 
 

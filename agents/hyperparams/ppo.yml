@@ -7,7 +7,8 @@
 # * the env: 4 ms control (at 10 ms even the slip oracle loses 6 % on dry asphalt), every μ_n
 #   the env accepts drawn log-uniformly (`random_wide`: a third of the stops ice-like), and the
 #   log action mapping (an action step moves the torque by the same share on ice as on dry);
-# * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file):
+# * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
+#   from scratch, at this small learning rate and exploration: far from the shipped policy):
 #   the privileged slip oracle teaches the actor by DAgger first (agents/distillation.py), then
 #   PPO fine-tunes it on the env's reward with a small learning rate and the observation
 #   normaliser frozen at the distilled statistics.
