@@ -74,7 +74,7 @@ def read_validations(path: Path) -> list[dict[str, float]]:
 def _finished(folder: Path) -> dict[str, Any] | None:
     """The run's config.json if the run in ``folder`` has finished, else None."""
     config = folder / "config.json"
-    if not config.is_file() or not (folder / "best" / "model.zip").is_file():
+    if not config.is_file() or not (folder / "model.zip").is_file():
         return None
     record = json.loads(config.read_text())
     return record if "finished" in record and not record.get("interrupted") else None
