@@ -106,12 +106,8 @@ class RunConfig:
             )
         DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
         randomization = Randomization.from_entry(entry.get("randomize"))
-        if randomization is not None and n_envs % len(randomization.groups()):
-            groups = len(randomization.groups())
-            raise ValueError(
-                f"n_envs = {n_envs} cars do not divide into the {groups} groups of randomize "
-                f"{randomization.as_dict()}: use a multiple of {groups}"
-            )
+        if randomization is not None:
+            randomization.group_size(n_envs)  # ValueError before any file
         model_kwargs, notes = _fit_batch_size(algo, model_arguments(algo, entry), n_envs)
         config = cls(
             algo=algo,

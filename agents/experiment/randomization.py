@@ -71,6 +71,16 @@ class Randomization:
     def as_dict(self) -> dict[str, list[float]]:
         return {k: list(v) for k, v in self.values.items()}
 
+    def group_size(self, n_envs: int) -> int:
+        """Cars per group of ``n_envs``; ``ValueError`` unless they divide evenly."""
+        groups = len(self.groups())
+        if n_envs % groups:
+            raise ValueError(
+                f"n_envs = {n_envs} cars do not divide into the {groups} groups of randomize "
+                f"{self.as_dict()}: use a multiple of {groups}"
+            )
+        return n_envs // groups
+
 
 def randomized_batched_env(
     n_envs: int, seed: int, env_kwargs: Mapping[str, Any], randomization: Randomization
@@ -80,12 +90,7 @@ def randomized_batched_env(
     import qcar_gym
 
     groups = randomization.groups()
-    if n_envs % len(groups):
-        raise ValueError(
-            f"n_envs = {n_envs} cars do not divide into the {len(groups)} groups of randomize "
-            f"{randomization.as_dict()}: use a multiple of {len(groups)}"
-        )
-    size = n_envs // len(groups)
+    size = randomization.group_size(n_envs)
     envs = [
         qcar_gym.make_batched_vec_env(size, seed=seed + g * size, **{**env_kwargs, **group})
         for g, group in enumerate(groups)
