@@ -8,7 +8,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from qcar_gym.errors import SimulationDivergedError
 from qcar_gym.grid import steps_in
@@ -21,6 +20,7 @@ from qcar_gym.integrators.fixed_step import (
     integrate,
 )
 from qcar_gym.model import layout as L
+from qcar_gym.model.compiled import njit
 from qcar_gym.model.quarter_car import N_SIGNALS, SIGNAL_NAMES, output_signals
 from qcar_gym.scenarios import PiecewiseLinear, Scenario
 

@@ -16,12 +16,14 @@ layer (``qcar_gym.envs``, ``qcar_gym.vector``) imports this module.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange, uint64
+from numba import config as numba_config
+from numba import get_thread_id, prange, uint64
 
 from qcar_gym.envs import spec as S
 from qcar_gym.errors import SimulationDivergedError
 from qcar_gym.integrators.modified_euler import JOINT_WORK_SIZE, step_joint_into
 from qcar_gym.model import layout as L
+from qcar_gym.model.compiled import njit, unmanaged
 from qcar_gym.model.quarter_car import state_is_plausible, tire_contact
 from qcar_gym.model.tire import braking_slip, peak_braking_slip
 
@@ -150,6 +152,9 @@ def observe(car: np.ndarray, config: np.ndarray, obs: np.ndarray) -> None:
 #: Floats of a control step's work buffer: the joint step's and x_{k+1}. Each car keeps its own,
 #: so that a step allocates nothing.
 STEP_WORK_SIZE = JOINT_WORK_SIZE + L.N_STATES
+#: Rows of the batch kernels' work array: one per thread of numba's pool (its size is fixed
+#: when numba starts; ``numba.set_num_threads`` can only lower the number in use).
+WORK_ROWS = int(numba_config.NUMBA_NUM_THREADS)
 
 
 @njit(cache=True)
@@ -206,6 +211,9 @@ def control_step(
     When the solution diverges it stops with ``car[C_STATUS] = 1``, the bad state in the row and
     ``car[C_TIME]`` at that state; :func:`divergence_error` turns the row into the error.
     """
+    # views of these (the state, the work buffers) then cost no reference counting
+    params, road, car = unmanaged(params), unmanaged(road), unmanaged(car)
+    config, obs, work = unmanaged(config), unmanaged(obs), unmanaged(work)
     h = config[K_STEP]
     substeps = int(config[K_SUBSTEPS])
     torque_max = config[K_TORQUE_MAX]
@@ -262,9 +270,9 @@ def control_step(
 
 
 @njit(cache=True)
-def _car_step(i, params, roads, road_index, cars, config, commands, obs, rewards, flags, works):
+def _car_step(i, params, roads, road_index, cars, config, commands, obs, rewards, flags, work):
     r_distance, r_slip, terminated, truncated = control_step(
-        params[i], roads[road_index[i]], cars[i], config, commands[i], obs[i], works[i]
+        params[i], roads[road_index[i]], cars[i], config, commands[i], obs[i], work
     )
     rewards[i, 0] = r_distance
     rewards[i, 1] = r_slip
@@ -280,17 +288,20 @@ def batch_control_step(
 ) -> int:
     """:func:`control_step` for every active car i (rows of each array), threads over the cars.
 
-    Car i drives on ``roads[road_index[i]]`` (cars on the same road share its row) with its work
-    buffer ``works[i]``; ``rewards[i] = (distance, slip, their sum)``; ``flags[i] =
-    (terminated, truncated)``. Inactive cars are left as they are. Returns the number of cars
-    whose solution diverged.
+    Car i drives on ``roads[road_index[i]]`` (cars on the same road share its row);
+    ``rewards[i] = (distance, slip, their sum)``; ``flags[i] = (terminated, truncated)``.
+    ``works`` holds a work buffer per thread (row t for numba's thread t, at least
+    :data:`WORK_ROWS` rows), so the buffers stay in the threads' caches whatever the number of
+    cars. Inactive cars are left as they are. Returns the number of
+    cars whose solution diverged.
     """
     diverged = 0
     for i in prange(cars.shape[0]):
         if active[i]:
             diverged += _car_step(
-                i, params, roads, road_index, cars, config, commands, obs, rewards, flags, works
-            )
+                i, params, roads, road_index, cars, config, commands, obs, rewards, flags,
+                works[get_thread_id()],
+            )  # fmt: skip
     return diverged
 
 
@@ -298,15 +309,34 @@ def batch_control_step(
 def batch_control_step_serial(
     params, roads, road_index, active, cars, config, commands, obs, rewards, flags, works
 ) -> int:
-    """:func:`batch_control_step` in one thread, for small batches or a loaded machine (waking
-    the thread pool costs more than it saves there)."""
+    """:func:`batch_control_step` in one thread (work buffer ``works[0]``), for small batches
+    or a loaded machine (waking the thread pool costs more than it saves there). The rows are
+    taken of unmanaged aliases (:func:`~qcar_gym.model.compiled.unmanaged`), as the parallel
+    kernel's threads receive them."""
+    params, roads, road_index = unmanaged(params), unmanaged(roads), unmanaged(road_index)
+    active, cars, config = unmanaged(active), unmanaged(cars), unmanaged(config)
+    commands, obs, rewards = unmanaged(commands), unmanaged(obs), unmanaged(rewards)
+    flags, work = unmanaged(flags), unmanaged(works)[0]
     diverged = 0
     for i in range(cars.shape[0]):
         if active[i]:
             diverged += _car_step(
-                i, params, roads, road_index, cars, config, commands, obs, rewards, flags, works
+                i, params, roads, road_index, cars, config, commands, obs, rewards, flags, work
             )
     return diverged
+
+
+@njit(cache=True)
+def linear_commands(actions: np.ndarray, out: np.ndarray) -> int:
+    """``out[i] = clip((actions[i] + 1)/2, 0, 1)`` in float64 (the single env's rule, before
+    the action mapping) for a 1-D batch of actions; returns the index of the first non-finite
+    action (``out`` then partly written) or -1."""
+    for i in range(out.shape[0]):
+        value = float(actions[i])
+        if not np.isfinite(value):
+            return i
+        out[i] = _clip(0.5 * (value + 1.0), 0.0, 1.0)
+    return -1
 
 
 def divergence_error(car: np.ndarray, config: np.ndarray) -> SimulationDivergedError:

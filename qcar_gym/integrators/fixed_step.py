@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from qcar_gym.integrators.euler import step_explicit, step_implicit
 from qcar_gym.integrators.modified_euler import step_joint, step_split
-from qcar_gym.model.compiled import FloatArray, njit
+from qcar_gym.model.compiled import FloatArray, njit, unmanaged
 from qcar_gym.model.quarter_car import state_is_plausible
 
 MODIFIED_EULER_JOINT = 0
@@ -56,6 +56,10 @@ def integrate(
     (brake torque applied in the step ending at t_k). Returns ``(status, k, newton_failures)``:
     STATUS_DIVERGED with the first implausible step k, or STATUS_OK with k = n.
     """
+    # views of unmanaged aliases (the rows of states) cost no reference counting
+    params, road, x0 = unmanaged(params), unmanaged(road), unmanaged(x0)
+    drive_torque, brake_torque_max = unmanaged(drive_torque), unmanaged(brake_torque_max)
+    states, torques = unmanaged(states), unmanaged(torques)
     n = states.shape[0] - 1
     states[0, :] = x0
     newton_failures = 0

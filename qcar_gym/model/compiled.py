@@ -1,9 +1,16 @@
-"""What the compiled kernels share for the type checker: the array type and a typed ``njit``.
+"""What the compiled kernels share: the array type, the package's ``njit`` and :func:`unmanaged`.
 
-At run time ``njit`` is numba's own decorator, unchanged. numba ships no type information, so
-for mypy its ``njit`` would be ``Any`` and every kernel untyped where it is called; the stub
-below tells mypy that ``@njit(cache=True)`` and ``njit(function)`` return the function with its
-own signature, so calls between kernels are checked too. numba ignores annotations.
+``njit`` is numba's decorator with one default changed: ``error_model="numpy"``. A float
+division by zero then gives inf or NaN (IEEE 754) instead of raising ``ZeroDivisionError``, which
+the integrators report as a divergence (``SimulationDivergedError``) like any other non-finite
+state; the results are otherwise bit for bit those of numba's default, and the kernels skip a
+branch per division. The parallel batch kernel already ran under this model (numba compiles a
+``prange`` body with it), so now every caller of a kernel sees the same error behaviour.
+
+numba ships no type information, so for mypy its ``njit`` would be ``Any`` and every kernel
+untyped where it is called; the stub below tells mypy that ``@njit(cache=True)`` and
+``njit(function)`` return the function with its own signature, so calls between kernels are
+checked too. numba ignores annotations.
 """
 
 from __future__ import annotations
@@ -18,16 +25,58 @@ from numpy.typing import NDArray
 #: the output buffers the kernels fill in place.
 FloatArray: TypeAlias = NDArray[np.float64]
 
+_Array = TypeVar("_Array", bound=np.ndarray)
+
 if TYPE_CHECKING:
     _Function = TypeVar("_Function", bound=Callable[..., Any])
 
     @overload
     def njit(function: _Function, /) -> _Function: ...
     @overload
-    def njit(*, cache: bool = ..., error_model: str = ...) -> Callable[[_Function], _Function]: ...
+    def njit(
+        *, cache: bool = ..., error_model: str = ..., parallel: bool = ..., inline: str = ...
+    ) -> Callable[[_Function], _Function]: ...
     def njit(*args: Any, **options: Any) -> Any: ...
 
-else:
-    from numba import njit
+    def unmanaged(array: _Array) -> _Array: ...
 
-__all__ = ["FloatArray", "njit"]
+else:
+    import numba
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    def njit(*args: Any, **options: Any) -> Any:
+        """numba's ``njit`` with ``error_model="numpy"`` unless the caller gives one."""
+        options.setdefault("error_model", "numpy")
+        return numba.njit(*args, **options)
+
+    @intrinsic
+    def unmanaged(typingctx: Any, array: Any) -> Any:
+        """The same array (data, shape, strides) without numba's reference count.
+
+        Inside a kernel every view (``x[:n]``, ``work[k:k + n].reshape(...)``, ``cars[i]``)
+        increments and decrements its parent's reference count with atomic operations; in the
+        control step these were a third of the time. A view of an unmanaged array carries no
+        count, so the views cost nothing. The caller keeps the original alive for as long as
+        the alias is used: use it only on a kernel's arguments, and never return it or store it.
+        (numba's ``prange`` bodies receive their arrays this way, too.)
+        """
+        if not isinstance(array, numba.types.Array):
+            return None
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            source = context.make_array(array)(context, builder, value=args[0])
+            alias = context.make_array(array)(context, builder)
+            alias.meminfo = cgutils.get_null_value(alias.meminfo.type)
+            alias.parent = cgutils.get_null_value(alias.parent.type)
+            alias.nitems = source.nitems
+            alias.itemsize = source.itemsize
+            alias.data = source.data
+            alias.shape = source.shape
+            alias.strides = source.strides
+            return alias._getvalue()
+
+        return array(array), codegen
+
+
+__all__ = ["FloatArray", "njit", "unmanaged"]

@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
+from qcar_gym.model import layout as L
 from qcar_gym.model.compiled import FloatArray, njit
 
 
-@njit(cache=True, error_model="numpy")
-def solve_in_place(a: FloatArray, b: FloatArray) -> None:
-    """Solve A X = B by Gaussian elimination with partial pivoting, overwriting both.
-
-    ``a`` is n×n, ``b`` is n×m; on return ``b`` holds X and ``a`` is destroyed. A nearly
-    singular matrix yields huge entries in ``b`` and an exactly zero pivot non-finite ones
-    (numpy's error model: 1/0 is inf, no exception), which the integrators report as a
-    divergence (``SimulationDivergedError``), also inside the parallel batch kernel.
-    """
-    n = a.shape[0]
-    m = b.shape[1]
+@njit(inline="always")
+def _eliminate(a: FloatArray, b: FloatArray, n: int, m: int) -> None:
+    """Gaussian elimination with partial pivoting of the n×n ``a`` and n×m ``b`` (see
+    :func:`solve_in_place`); inlined into each caller, so a caller that passes constant sizes
+    gets loops unrolled for them, with the same operations in the same order."""
     for col in range(n):
         pivot = col
         best = abs(a[col, col])
@@ -43,3 +38,23 @@ def solve_in_place(a: FloatArray, b: FloatArray) -> None:
             for k in range(col + 1, n):
                 acc -= a[col, k] * b[k, j]
             b[col, j] = acc * inv
+
+
+@njit(cache=True)
+def solve_in_place(a: FloatArray, b: FloatArray) -> None:
+    """Solve A X = B by Gaussian elimination with partial pivoting, overwriting both.
+
+    ``a`` is n×n, ``b`` is n×m; on return ``b`` holds X and ``a`` is destroyed. A nearly
+    singular matrix yields huge entries in ``b`` and an exactly zero pivot non-finite ones
+    (numpy's error model: 1/0 is inf, no exception), which the integrators report as a
+    divergence (``SimulationDivergedError``), also inside the parallel batch kernel.
+    """
+    _eliminate(a, b, a.shape[0], b.shape[1])
+
+
+@njit(cache=True)
+def solve_6x2_in_place(a: FloatArray, b: FloatArray) -> None:
+    """:func:`solve_in_place` for a 6×6 ``a`` and a 6×2 ``b`` (the joint step's system): the
+    same result, bit for bit, with the loops unrolled for these sizes (10 % of a control step).
+    Shapes are not checked: the caller passes its 6×6 and 6×2 work arrays."""
+    _eliminate(a, b, L.N_COORDINATES, 2)

@@ -25,7 +25,7 @@ from qcar_gym.model.brake import brake_torque, static_brake_torque
 from qcar_gym.model.compiled import FloatArray, njit
 from qcar_gym.model.jacobian import difference_jacobian, relative_steps
 from qcar_gym.model.kinematics import knuckle_point, mass_matrix
-from qcar_gym.model.linalg import solve_in_place
+from qcar_gym.model.linalg import solve_6x2_in_place
 from qcar_gym.model.road import road_height
 from qcar_gym.model.suspension import (
     bush_forces,
@@ -255,7 +255,7 @@ def brake_direction_response(
         response[i, 1] = 0.0
     response[L.X_WHEEL_ANGLE, 1] = 1.0
     response[L.X_KNUCKLE_ANGLE, 1] = -1.0
-    solve_in_place(matrix, response)
+    solve_6x2_in_place(matrix, response)
     free = response[L.X_WHEEL_ANGLE, 0] - response[L.X_KNUCKLE_ANGLE, 0]
     per_torque = response[L.X_WHEEL_ANGLE, 1] - response[L.X_KNUCKLE_ANGLE, 1]
     return free, per_torque

@@ -175,7 +175,8 @@ class CarBatch:
         self.flags = np.zeros((n, 2), dtype=np.bool_)
         self.commands = np.zeros(n)
         self.active = np.ones(n, dtype=np.bool_)
-        self.works = np.empty((n, K.STEP_WORK_SIZE))  # the kernel's work buffers
+        # the kernel's work buffers, one per thread of numba's pool (contents irrelevant)
+        self.works = np.empty((K.WORK_ROWS, K.STEP_WORK_SIZE))
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.settings: list[EpisodeSettings] = [setup.settings] * n
         self.episodes: list[Episode | None] = [None] * n
