@@ -441,6 +441,30 @@ def _equilibrium_jacobian(
     _equilibrium_difference(values, args, steps, residual, False, out)
 
 
+@njit(cache=True)
+def _equilibrium_newton(
+    values: FloatArray, args: _EquilibriumArgs, steps: FloatArray, residual: FloatArray
+) -> bool:
+    """Newton's method on :func:`_equilibrium_residual` from ``values`` (updated in place),
+    with forward-difference Jacobians and LAPACK's solve (``np.linalg.solve``, as numpy's);
+    True once every step is below 1e-6 of its finite-difference step (a NaN step never is),
+    False after 50 iterations. ``residual`` receives q at the last iterate but one."""
+    n = values.shape[0]
+    jacobian = np.empty((n, n))
+    for _ in range(50):
+        _equilibrium_residual(values, args, residual)
+        _equilibrium_jacobian(values, args, steps, residual, jacobian)
+        step = np.linalg.solve(jacobian, -residual)
+        converged = True
+        for i in range(n):
+            values[i] = values[i] + step[i]
+            if not abs(step[i] / steps[i]) < 1e-6:
+                converged = False
+        if converged:
+            return True
+    return False
+
+
 def static_equilibrium(params: FloatArray, road: FloatArray, speed: float = 0.0) -> FloatArray:
     """State at rest on the road under gravity, rolling freely at ``speed`` [m/s].
 
@@ -455,21 +479,12 @@ def static_equilibrium(params: FloatArray, road: FloatArray, speed: float = 0.0)
     n = len(_EQUILIBRIUM_UNKNOWNS)
     x = np.zeros(L.N_STATES)
     args = (params, road, x, np.empty(L.N_COORDINATES), np.empty((L.N_COORDINATES,) * 2))
-    scale = np.array(_EQUILIBRIUM_STEPS)
     residual = np.empty(n)
-    jacobian = np.empty((n, n))
     values = np.zeros(n)
     # start with the tire on the road: the chassis follows the road height under the wheel, so
     # that a dip deeper than the tire's static deflection does not start it off the ground
     values[0] = road_height(road, params[L.P_CB_X] + params[L.P_BR_X])[0]
-    for _ in range(50):
-        _equilibrium_residual(values, args, residual)
-        _equilibrium_jacobian(values, args, scale, residual, jacobian)
-        step = np.linalg.solve(jacobian, -residual)
-        values = values + step
-        if np.max(np.abs(step / scale)) < 1e-6:
-            break
-    else:
+    if not _equilibrium_newton(values, args, np.array(_EQUILIBRIUM_STEPS), residual):
         _equilibrium_residual(values, args, residual)
         raise RuntimeError(f"static equilibrium did not converge; residual {residual} N")
     _equilibrium_residual(values, args, residual)  # leaves x at the solution
