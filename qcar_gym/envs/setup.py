@@ -28,6 +28,7 @@ from qcar_gym.envs.episode import (
     check_v0,
     parse_road_pool,
 )
+from qcar_gym.envs.kernel import linear_commands
 from qcar_gym.envs.spec import ACCEL_SCALE, WHEEL_ACCEL_SCALE, ObservationLayout, pack_config
 from qcar_gym.grid import steps_in
 from qcar_gym.model import layout as L
@@ -323,20 +324,20 @@ def action_to_command(action: Any, mapping: str = "linear") -> float:
 def actions_to_commands(
     actions: Any, num_envs: int, out: np.ndarray, mapping: str = "linear"
 ) -> None:
-    """Map a batch of actions, shape (n, 1) or (n,), into ``out`` (n,) with the single env's
-    rule and its error for a non-finite entry; ``ValueError`` for a wrong shape."""
-    a = np.asarray(actions, dtype=np.float64)
+    """Map a batch of actions, shape (n, 1) or (n,), into ``out`` (n, float64) with the single
+    env's rule (u = clip((a + 1)/2, 0, 1) in float64, then the mapping) and its error for a
+    non-finite entry; ``ValueError`` for a wrong shape."""
+    numeric = isinstance(actions, np.ndarray) and actions.dtype.kind in "fiu"
+    a = actions if numeric else np.asarray(actions, dtype=np.float64)
     if a.shape not in ((num_envs, 1), (num_envs,)):
         raise ValueError(
             f"actions of shape {a.shape} must have shape ({num_envs}, 1) for {num_envs} cars"
         )
-    a = a.reshape(num_envs)
-    bad = np.flatnonzero(~np.isfinite(a))
-    if bad.size:
+    bad = linear_commands(a.reshape(num_envs), out)
+    if bad >= 0:
+        value = np.asarray(a, dtype=np.float64).reshape(num_envs)[bad : bad + 1]
         raise ValueError(
-            f"action {a[bad[0] : bad[0] + 1]!r} of car {int(bad[0])} is not finite; allowed: a "
-            "number in [-1, 1]"
+            f"action {value!r} of car {bad} is not finite; allowed: a number in [-1, 1]"
         )
-    np.clip(0.5 * (a + 1.0), 0.0, 1.0, out=out)
     if mapping != "linear":
         out[:] = command_of(out, mapping)

@@ -90,10 +90,10 @@ class BatchedQuarterCarVecEnv(VecEnv):
             ]
         else:
             rows = [{} for _ in range(self.num_envs)]
-        final = infos.get("final_info", {})
+        final = self.vector.final_rows
         for i in np.flatnonzero(dones):
             info = rows[i]
-            info.update({k: float(v[i]) for k, v in final.items() if not k.startswith("_")})
+            info.update(final[int(i)])
             info["terminal_observation"] = infos["final_obs"][i]
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             info["terminated"] = bool(terminated[i])

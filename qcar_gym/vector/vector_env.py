@@ -18,6 +18,8 @@ from gymnasium.vector.utils import batch_space
 from qcar_gym.envs.setup import EnvSetup, actions_to_commands
 from qcar_gym.vector.cars import CarBatch
 
+_NO_CARS = np.zeros(0, dtype=np.intp)
+
 #: Keys of the final info of an episode (beyond the per-step info, ``STEP_INFO_KEYS``).
 SUMMARY_KEYS = ("stopping_distance", "stopping_time", "d_ideal", "v0", "mu", "mu_peak")
 
@@ -72,6 +74,11 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._autoreset_pending = False  # whether any car waits for its next-step reset
+        self._all_cars = np.arange(self.num_envs)
+        #: Same-step mode: car → its final info (the rows of ``info["final_info"]``) of the
+        #: cars that ended in the last step, for the SB3 adapter.
+        self.final_rows: dict[int, dict[str, float]] = {}
         self._draw = None
 
     # -- Gymnasium vector API ------------------------------------------------------------------
@@ -104,11 +111,13 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
                 self.batch.seed(i, seeds[i])
             self.batch.start(i)
         self._autoreset[cars] = False
+        self._autoreset_pending = bool(self._autoreset.any())
 
     def step(self, actions: Any):
         batch = self.batch
         actions_to_commands(actions, self.num_envs, batch.commands, self.setup.action_mapping)
-        restart = np.flatnonzero(self._autoreset)  # next-step mode: these cars start anew
+        # next-step mode: the cars that ended last step start anew instead of stepping
+        restart = np.flatnonzero(self._autoreset) if self._autoreset_pending else _NO_CARS
         batch.active[:] = True
         batch.active[restart] = False
         batch.step()
@@ -119,15 +128,17 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
             batch.start(i)
         rewards[restart] = 0.0
         terminated[restart] = truncated[restart] = False
-        done = np.flatnonzero(terminated | truncated)
-        infos = self._infos(np.flatnonzero(batch.active), reset=False, done=done)
+        ended = terminated | truncated
+        done = np.flatnonzero(ended)
+        stepped = np.flatnonzero(batch.active) if restart.size else self._all_cars
+        infos = self._infos(stepped, reset=False, done=done)
         if restart.size:
             infos = self._merge(infos, self._infos(restart, reset=True))
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             infos = self._restart_same_step(done, infos)
-            self._autoreset[:] = False
         else:
-            self._autoreset[:] = terminated | truncated
+            self._autoreset[:] = ended
+            self._autoreset_pending = bool(done.size)
         return batch.obs.copy(), rewards, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
@@ -167,10 +178,12 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
     def _put(self, infos: dict, key: str, cars: np.ndarray, values: Any) -> None:
         if not len(cars):
             return
-        array = infos.setdefault(key, np.zeros(self.num_envs, dtype=float))
-        mask = infos.setdefault(f"_{key}", np.zeros(self.num_envs, dtype=np.bool_))
+        array = infos.get(key)
+        if array is None:
+            array = infos[key] = np.zeros(self.num_envs, dtype=float)
+            infos[f"_{key}"] = np.zeros(self.num_envs, dtype=np.bool_)
         array[cars] = values
-        mask[cars] = True
+        infos[f"_{key}"][cars] = True
 
     @staticmethod
     def _merge(first: dict, second: dict) -> dict:
@@ -186,15 +199,18 @@ class QuarterCarBrakeVectorEnv(VectorEnv):
     def _restart_same_step(self, done: np.ndarray, infos: dict) -> dict:
         """Same-step mode: the finished cars' last observation and info, then their reset."""
         if not done.size:
+            self.final_rows = {}
             return infos
         final_obs = np.full(self.num_envs, None, dtype=object)
-        final_info: dict[str, Any] = {}
+        rows = []
         for i in done:
             final_obs[i] = self.batch.obs[i].copy()
-            row = {**self.batch.step_info(i), **self.batch.summary(i)}
-            for key, value in row.items():
-                self._put(final_info, key, np.array([i]), [value])
+            rows.append({**self.batch.step_info(i), **self.batch.summary(i)})
             self.batch.start(i)
+        final_info: dict[str, Any] = {}
+        for key in rows[0]:
+            self._put(final_info, key, done, [row[key] for row in rows])
+        self.final_rows = dict(zip(done.tolist(), rows, strict=True))
         if self.step_infos:  # the restarted cars report their reset info, as in sync
             infos = self._merge(infos, self._infos(done, reset=True))
         mask = np.zeros(self.num_envs, dtype=np.bool_)
