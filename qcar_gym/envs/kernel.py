@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import config as numba_config
-from numba import get_thread_id, prange, uint64
+from numba import get_num_threads, get_thread_id, prange, uint64
 
 from qcar_gym.envs import spec as S
 from qcar_gym.errors import SimulationDivergedError
@@ -149,11 +149,14 @@ def observe(car: np.ndarray, config: np.ndarray, obs: np.ndarray) -> None:
         obs[j] = _clip(value, config[k + 1], config[k + 2])
 
 
-#: Floats of a control step's work buffer: the joint step's and x_{k+1}. Each car keeps its own,
-#: so that a step allocates nothing.
+#: Floats of a control step's work buffer: the joint step's and x_{k+1}. The single env keeps one,
+#: the batch kernels one per thread, so that a step allocates nothing.
 STEP_WORK_SIZE = JOINT_WORK_SIZE + L.N_STATES
-#: Rows of the batch kernels' work array: one per thread of numba's pool (its size is fixed
-#: when numba starts; ``numba.set_num_threads`` can only lower the number in use).
+#: Row length of the batch kernels' work array: :data:`STEP_WORK_SIZE` rounded up to whole
+#: 64-byte cache lines, so that two threads never write to the same line.
+WORK_ROW_SIZE = -(-STEP_WORK_SIZE // 8) * 8
+#: Rows of the batch kernels' work array: one per thread of numba's pool (at least numba's
+#: thread count when this module is imported; the kernels check it against the threads in use).
 WORK_ROWS = int(numba_config.NUMBA_NUM_THREADS)
 
 
@@ -337,6 +340,17 @@ def linear_commands(actions: np.ndarray, out: np.ndarray) -> int:
             return i
         out[i] = _clip(0.5 * (value + 1.0), 0.0, 1.0)
     return -1
+
+
+def check_work_rows(works: np.ndarray) -> None:
+    """``ValueError`` unless ``works`` has a row for each thread numba uses now (a pool larger
+    than :data:`WORK_ROWS`, e.g. ``NUMBA_NUM_THREADS`` changed after numba started, would
+    otherwise write past its end)."""
+    if works.shape[0] < get_num_threads():
+        raise ValueError(
+            f"the work array has {works.shape[0]} rows for {get_num_threads()} numba threads; "
+            "set NUMBA_NUM_THREADS before numba is imported, or numba.set_num_threads() lower"
+        )
 
 
 def divergence_error(car: np.ndarray, config: np.ndarray) -> SimulationDivergedError:

@@ -321,14 +321,19 @@ def action_to_command(action: Any, mapping: str = "linear") -> float:
     return float(command_of(min(max(0.5 * (value + 1.0), 0.0), 1.0), mapping))
 
 
+#: Action dtypes that :func:`~qcar_gym.envs.kernel.linear_commands` reads as they are (native
+#: byte order); anything else is converted to float64 first.
+_COMPILED_ACTION_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 def actions_to_commands(
     actions: Any, num_envs: int, out: np.ndarray, mapping: str = "linear"
 ) -> None:
     """Map a batch of actions, shape (n, 1) or (n,), into ``out`` (n, float64) with the single
     env's rule (u = clip((a + 1)/2, 0, 1) in float64, then the mapping) and its error for a
     non-finite entry; ``ValueError`` for a wrong shape."""
-    numeric = isinstance(actions, np.ndarray) and actions.dtype.kind in "fiu"
-    a = actions if numeric else np.asarray(actions, dtype=np.float64)
+    fast = type(actions) is np.ndarray and actions.dtype in _COMPILED_ACTION_DTYPES
+    a = actions if fast else np.asarray(actions, dtype=np.float64)
     if a.shape not in ((num_envs, 1), (num_envs,)):
         raise ValueError(
             f"actions of shape {a.shape} must have shape ({num_envs}, 1) for {num_envs} cars"

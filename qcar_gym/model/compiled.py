@@ -4,8 +4,9 @@
 division by zero then gives inf or NaN (IEEE 754) instead of raising ``ZeroDivisionError``, which
 the integrators report as a divergence (``SimulationDivergedError``) like any other non-finite
 state; the results are otherwise bit for bit those of numba's default, and the kernels skip a
-branch per division. The parallel batch kernel already ran under this model (numba compiles a
-``prange`` body with it), so now every caller of a kernel sees the same error behaviour.
+branch per division. numba compiles a ``prange`` body, and what it calls for the first time, with
+this model anyway, so before a kernel's error behaviour depended on which caller compiled it
+first; now it is the same for every caller.
 
 numba ships no type information, so for mypy its ``njit`` would be ``Any`` and every kernel
 untyped where it is called; the stub below tells mypy that ``@njit(cache=True)`` and
@@ -50,8 +51,12 @@ else:
         options.setdefault("error_model", "numpy")
         return numba.njit(*args, **options)
 
+    def _same_array(array: Any) -> Any:
+        """``unmanaged`` when numba's JIT is off (``NUMBA_DISABLE_JIT=1``): the array itself."""
+        return array
+
     @intrinsic
-    def unmanaged(typingctx: Any, array: Any) -> Any:
+    def _unmanaged(typingctx: Any, array: Any) -> Any:
         """The same array (data, shape, strides) without numba's reference count.
 
         Inside a kernel every view (``x[:n]``, ``work[k:k + n].reshape(...)``, ``cars[i]``)
@@ -77,6 +82,8 @@ else:
             return alias._getvalue()
 
         return array(array), codegen
+
+    unmanaged = _same_array if numba.config.DISABLE_JIT else _unmanaged
 
 
 __all__ = ["FloatArray", "njit", "unmanaged"]

@@ -454,6 +454,8 @@ def _equilibrium_newton(
     for _ in range(50):
         _equilibrium_residual(values, args, residual)
         _equilibrium_jacobian(values, args, steps, residual, jacobian)
+        if not (np.all(np.isfinite(residual)) and np.all(np.isfinite(jacobian))):
+            return False  # numba's solve refuses them; numpy's gave NaN steps: no convergence
         step = np.linalg.solve(jacobian, -residual)
         converged = True
         for i in range(n):
@@ -474,7 +476,8 @@ def static_equilibrium(params: FloatArray, road: FloatArray, speed: float = 0.0)
     Jacobian (forward steps :data:`_EQUILIBRIUM_STEPS`), with u_C = β_W = 0, the damper unloaded
     (s = u, F_T = 0) and the tire at its static load; the wheel then turns at Ω = v / r_D, i.e.
     zero slip and no longitudinal force. ``RuntimeError`` if Newton does not converge in 50
-    iterations (every step below 1e-6 of its finite-difference step).
+    iterations (every step below 1e-6 of its finite-difference step) or meets a non-finite
+    residual; ``numpy.linalg.LinAlgError`` for an exactly singular Jacobian.
     """
     n = len(_EQUILIBRIUM_UNKNOWNS)
     x = np.zeros(L.N_STATES)

@@ -176,7 +176,7 @@ class CarBatch:
         self.commands = np.zeros(n)
         self.active = np.ones(n, dtype=np.bool_)
         # the kernel's work buffers, one per thread of numba's pool (contents irrelevant)
-        self.works = np.empty((K.WORK_ROWS, K.STEP_WORK_SIZE))
+        self.works = np.empty((K.WORK_ROWS, K.WORK_ROW_SIZE))
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.settings: list[EpisodeSettings] = [setup.settings] * n
         self.episodes: list[Episode | None] = [None] * n
@@ -220,6 +220,7 @@ class CarBatch:
         """One control period of every active car with ``self.commands``; fills ``obs``,
         ``rewards`` (distance, slip, total) and ``flags`` (terminated, truncated).
         ``SimulationDivergedError`` for the first car whose solution diverged."""
+        K.check_work_rows(self.works)
         diverged = self.kernel.run(
             self.params, self.roads.tables, self.roads.index, self.active, self.cars,
             self.config, self.commands, self.obs, self.rewards, self.flags, self.works,

@@ -60,3 +60,25 @@ def test_unmanaged_refuses_what_is_not_an_array():
 
     with pytest.raises(TypingError):
         alias_of_a_number(1.0)
+
+
+def test_the_env_runs_with_numba_jit_disabled(tmp_path):
+    """NUMBA_DISABLE_JIT=1 (debugging, coverage): ``unmanaged`` is then the array itself."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import gymnasium as gym, numpy as np, qcar_gym\n"
+        "env = gym.make(qcar_gym.ENV_ID, road='flat'); env.reset(seed=0)\n"
+        "obs = [env.step(np.array([0.2], np.float32))[0] for _ in range(3)]\n"
+        "v = qcar_gym.make_batched_vec_env(2, seed=0, road='flat'); v.reset()\n"
+        "v.step(np.zeros((2, 1), np.float32))\n"
+        "print(np.isfinite(obs).all())\n"
+    )
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "QCAR_GYM_NUMBA_CACHE": "0"}
+    result = subprocess.run(
+        [sys.executable, "-c", script], env=env, cwd=tmp_path, capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip() == "True"

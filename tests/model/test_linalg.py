@@ -54,3 +54,19 @@ def test_exactly_singular_matrix_gives_non_finite_entries():
     b = np.ones((3, 1))
     solve_in_place(a, b)
     assert not np.all(np.isfinite(b))
+
+
+@pytest.mark.parametrize("seed", range(50))
+def test_the_unrolled_6x2_solve_is_the_general_one_bit_for_bit(seed):
+    from qcar_gym.model.linalg import solve_6x2_in_place
+
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal((6, 6)) * rng.uniform(1e-3, 1e3, 6)  # rows of every scale: pivoting
+    a[rng.integers(6), rng.integers(6)] = 0.0
+    b = rng.standard_normal((6, 2))
+    general_a, general_b = a.copy(), b.copy()
+    solve_in_place(general_a, general_b)
+    fixed_a, fixed_b = a.copy(), b.copy()
+    solve_6x2_in_place(fixed_a, fixed_b)
+    assert fixed_b.tobytes() == general_b.tobytes()
+    assert fixed_a.tobytes() == general_a.tobytes()

@@ -250,3 +250,51 @@ def test_all_modes_are_stable(sliding, stuck):
     for lin in (sliding, stuck):
         for mode in lin.modes:
             assert mode.eigenvalue.real <= 1e-9
+
+
+def _equilibrium_by_numpy(params, road):
+    """The Newton iteration of static_equilibrium written with numpy's solve (its former form)."""
+    from qcar_gym.model.quarter_car import (
+        _EQUILIBRIUM_STEPS,
+        _EQUILIBRIUM_UNKNOWNS,
+        _equilibrium_jacobian,
+        _equilibrium_residual,
+        free_rolling,
+    )
+    from qcar_gym.model.road import road_height
+
+    n = len(_EQUILIBRIUM_UNKNOWNS)
+    x = np.zeros(L.N_STATES)
+    args = (params, road, x, np.empty(L.N_COORDINATES), np.empty((L.N_COORDINATES,) * 2))
+    steps = np.array(_EQUILIBRIUM_STEPS)
+    residual, jacobian, values = np.empty(n), np.empty((n, n)), np.zeros(n)
+    values[0] = road_height(road, params[L.P_CB_X] + params[L.P_BR_X])[0]
+    for _ in range(50):
+        _equilibrium_residual(values, args, residual)
+        _equilibrium_jacobian(values, args, steps, residual, jacobian)
+        step = np.linalg.solve(jacobian, -residual)
+        values = values + step
+        if np.max(np.abs(step / steps)) < 1e-6:
+            break
+    _equilibrium_residual(values, args, residual)
+    return free_rolling(params, road, x, 0.0)
+
+
+@pytest.mark.parametrize("road_class", ["A", "B", "C", "D"])
+def test_static_equilibrium_is_the_numpy_newton_iteration_bit_for_bit(road_class):
+    from qcar_gym.model.road import iso8608_road
+
+    base = QuarterCarParameters()
+    for seed in range(5):
+        road = iso8608_road(road_class, seed, length=100.0, dx=0.05)
+        params = base.with_surface(0.1 + 0.3 * seed).to_array()
+        assert static_equilibrium(params, road).tobytes() == (
+            _equilibrium_by_numpy(params, road).tobytes()
+        )
+
+
+def test_static_equilibrium_with_a_nan_parameter_does_not_converge():
+    params = PARAMS.copy()
+    params[L.P_CHASSIS_MASS] = np.nan
+    with pytest.raises(RuntimeError, match="did not converge"):
+        static_equilibrium(params, FLAT)

@@ -251,3 +251,27 @@ def test_ppo_learns_without_errors():
     assert model.num_timesteps >= 512
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (4, 1) and np.all(np.abs(action) <= 1.0)
+
+
+@pytest.mark.parametrize(
+    "dtype",
+    [np.float16, np.float32, np.float64, np.dtype(">f8"), np.longdouble, np.int8, np.int64,
+     np.uint8, np.bool_],
+    ids=lambda d: np.dtype(d).str,
+)  # fmt: skip
+def test_every_numeric_action_dtype_gives_the_single_env_command(dtype):
+    from qcar_gym.envs.setup import action_to_command
+
+    values = np.array([[-1.0], [0.0], [0.25], [1.0], [3.0]]).astype(dtype)
+    venv = qcar_gym.make_batched_vec_env(5, seed=0)
+    venv.reset()
+    venv.step(values)
+    expected = [action_to_command(v) for v in values]
+    assert venv.vector.batch.commands.tolist() == expected
+
+
+def test_action_lists_are_converted():
+    venv = qcar_gym.make_batched_vec_env(2, seed=0)
+    venv.reset()
+    venv.step([[0.5], [-0.5]])
+    assert venv.vector.batch.commands.tolist() == [0.75, 0.25]

@@ -196,3 +196,37 @@ def test_cars_keep_no_road_of_their_own_beyond_the_shared_tables():
 def test_log_action_mapping_and_wide_surfaces_equal_sync():
     kwargs = {**SHORT, "surface": "random_wide", "action_mapping": "log"}
     assert _compare(AutoresetMode.NEXT_STEP, 200, max_episode_time=2.0, **kwargs) >= 3
+
+
+def test_the_parallel_kernel_on_one_thread_gives_the_same_cars():
+    import numba
+
+    reference = qcar_gym.make_batched_vec_env(20, seed=3, kernel="serial", road="iso_b")
+    other = qcar_gym.make_batched_vec_env(20, seed=3, kernel="parallel", road="iso_b")
+    reference.reset()
+    other.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (60, 20, 1)).astype(np.float32)
+    threads = numba.get_num_threads()
+    try:
+        for k, a in enumerate(actions):
+            numba.set_num_threads(1 if k % 2 else threads)
+            reference.step(a)
+            other.step(a)
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(other.cars, reference.cars)
+
+
+def test_a_work_array_short_of_numba_threads_is_refused():
+    import numba
+
+    venv = qcar_gym.make_batched_vec_env(20, seed=0, kernel="parallel")
+    venv.reset()
+    batch = venv.vector.batch
+    if numba.get_num_threads() < 2:
+        pytest.skip("needs two numba threads")
+    batch.works = batch.works[:1]
+    state = batch.cars.copy()
+    with pytest.raises(ValueError, match=r"the work array has 1 rows for \d+ numba threads"):
+        venv.step(np.zeros((20, 1), np.float32))
+    np.testing.assert_array_equal(batch.cars, state)
