@@ -108,6 +108,7 @@ class RunConfig:
         randomization = Randomization.from_entry(entry.get("randomize"))
         if randomization is not None:
             randomization.group_size(n_envs)  # ValueError before any file
+            randomization.check_env_kwargs(env_kwargs)
         model_kwargs, notes = _fit_batch_size(algo, model_arguments(algo, entry), n_envs)
         config = cls(
             algo=algo,

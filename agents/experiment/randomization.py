@@ -71,6 +71,22 @@ class Randomization:
     def as_dict(self) -> dict[str, list[float]]:
         return {k: list(v) for k, v in self.values.items()}
 
+    def check_env_kwargs(self, env_kwargs: Mapping[str, Any]) -> None:
+        """``ValueError`` unless every group observes the channels of ``env_kwargs`` itself,
+        the env the run validates and is evaluated in: a lag in every group but none in
+        ``env_kwargs`` adds the actuator channel to the training observation only."""
+        from qcar_gym.envs.setup import EnvSetup
+
+        nominal = EnvSetup.from_kwargs(**env_kwargs).layout.names
+        for group in self.groups():
+            names = EnvSetup.from_kwargs(**{**env_kwargs, **group}).layout.names
+            if names != nominal:
+                raise ValueError(
+                    f"randomize group {group} observes {list(names)}, but env_kwargs (the "
+                    f"validation and evaluation env) observe {list(nominal)}: give env_kwargs "
+                    "a nominal actuator_time_constant > 0 when randomize varies the lag"
+                )
+
     def group_size(self, n_envs: int) -> int:
         """Cars per group of ``n_envs``; ``ValueError`` unless they divide evenly."""
         groups = len(self.groups())

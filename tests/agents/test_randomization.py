@@ -70,3 +70,25 @@ def test_groups_must_share_the_observation_space():
     sensors = qcar_gym.make_batched_vec_env(1, **BASE)
     with pytest.raises(ValueError, match="observation space"):
         GroupedVecEnv([sensors, full], [{}, {"observation": "full"}])
+
+
+def test_the_groups_must_observe_what_the_validation_env_observes():
+    lags = Randomization.from_entry({"actuator_time_constant": [0.002, 0.01]})
+    with pytest.raises(ValueError, match="give env_kwargs a nominal actuator_time_constant"):
+        lags.check_env_kwargs(BASE)  # no actuator in the nominal env: one channel fewer
+    lags.check_env_kwargs({**BASE, "actuator_time_constant": 0.01})
+    Randomization.from_entry({"sensor_noise": [0.0, 0.03]}).check_env_kwargs(BASE)
+
+
+def test_a_run_config_with_such_groups_is_refused_before_any_file(tmp_path):
+    import yaml
+
+    from agents.experiment.config import RunConfig
+
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
+    extras = {"randomize": {"actuator_time_constant": [0.002, 0.01]}}
+    path = tmp_path / "lag.yml"
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    with pytest.raises(ValueError, match="nominal actuator_time_constant"):
+        RunConfig.from_options(algo="ppo", hyperparams=path, out=tmp_path / "run")
+    assert not (tmp_path / "run").exists()
