@@ -350,6 +350,19 @@ def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
     assert r13h["policy"]["mu_jump"]["low_to_high"]["pass"] is True
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("lag", ["0", "0.01"])
+def test_shipped_policy_beats_the_locked_wheel_with_sensor_noise_0_03(tmp_path, lag):
+    """Issue 10: never worse than the locked wheel with noise up to 0.03 (README: the robustness
+    table; the policy trained without noise was longer than the locked wheel in some stops)."""
+    conditions = ("--sensor-noise", "0.03", "--actuator-time-constant", lag)
+    cells, rows, _ = _slice(tmp_path, "policy,locked", *conditions)
+    for key, distances in cells.items():
+        assert distances["policy"] < distances["locked"], key
+    ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy"]
+    assert np.mean(ratios) <= 1.15, ratios
+
+
 SENSOR_CONDITIONS = ("--sensor-noise", "0.01", "--actuator-time-constant", "0.01")
 
 

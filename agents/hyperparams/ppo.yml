@@ -11,7 +11,11 @@
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
 #   the privileged slip oracle teaches the actor by DAgger first (agents/distillation.py), then
 #   PPO fine-tunes it on the env's reward with a small learning rate and the observation
-#   normaliser frozen at the distilled statistics.
+#   normaliser frozen at the distilled statistics;
+# * robustness: the 128 cars are 8 groups of sensor noise 0 / 0.01 / 0.02 / 0.03 × actuator lag
+#   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
+#   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
+#   longer than a locked wheel in some stops with noise 0.03 (README "What was tried").
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
@@ -37,5 +41,9 @@ QuarterCarBrake-v0:
     control_period: 0.004
     surface: random_wide
     action_mapping: log
+    actuator_time_constant: 0.002
 qcar-gym:
   distill: {rounds: 12, steps: 150000}
+  randomize:
+    sensor_noise: [0.0, 0.01, 0.02, 0.03]
+    actuator_time_constant: [0.002, 0.01]

@@ -31,11 +31,15 @@ def test_each_shipped_policy_says_how_it_was_trained(name):
     kwargs = policy.env_kwargs
     assert kwargs.get("observation", "full") == name
     assert kwargs["control_period"] == 0.004 and kwargs["action_mapping"] == "log"
+    randomize = policy.config["hyperparams"]["randomize"]
+    assert set(randomize) == {"sensor_noise", "actuator_time_constant"}
+    assert max(randomize["sensor_noise"]) == 0.03  # trained up to the noise it is tested at
     if name == "sensors":
         assert kwargs["observation"] == "sensors"
         assert (kwargs["sensor_noise"], kwargs["actuator_time_constant"]) == (0.01, 0.01)
         assert policy.frame_stack == 16
-        randomize = policy.config["hyperparams"]["randomize"]
-        assert set(randomize) == {"sensor_noise", "actuator_time_constant"}
+    else:
+        assert kwargs["actuator_time_constant"] == 0.002 and "sensor_noise" not in kwargs
+        assert policy.frame_stack == 4
     assert policy.config["hyperparams"]["distill"]["rounds"] >= 1
     assert policy.config["seed"] == 0  # the shipped seed (README: the seed statistics)

@@ -158,16 +158,20 @@ def test_a_trial_entry_keeps_its_distill_in_the_project_section(tmp_path):
     assert SweepSettings.from_record(record).entry["distill"] == TINY_DISTILL
 
 
-def test_a_trial_of_the_shipped_ppo_entry_keeps_its_warm_start(tmp_path):
+def test_a_trial_of_the_shipped_ppo_entry_keeps_its_warm_start_and_groups(tmp_path):
     shipped = load_hyperparams("ppo")
-    settings = SweepSettings.from_options(timesteps=4096, n_envs=4)
+    settings = SweepSettings.from_options(timesteps=4096, n_envs=8)
     point, reason = settings.default_point()
     assert reason == "" and point is not None
     entry = settings.trial_entry(point)
     assert entry["distill"] == shipped["distill"]
+    assert entry["randomize"] == shipped["randomize"]
     write_entry(tmp_path / "trial.yml", entry)
     document = yaml.safe_load((tmp_path / "trial.yml").read_text())
-    assert document[PROJECT_SECTION] == {"distill": shipped["distill"]}
+    assert document[PROJECT_SECTION] == {
+        "distill": shipped["distill"],
+        "randomize": shipped["randomize"],
+    }
     assert load_hyperparams("ppo", tmp_path / "trial.yml") == entry
 
 
@@ -380,7 +384,7 @@ def test_the_record_gives_the_same_settings_back(tmp_path):
         hyperparams=base, space=space, trials=4, timesteps=4096, n_envs=4
     )
     assert settings.differences(other) == ["trials", "scheduler"]
-    shipped = SweepSettings.from_options(space=space, trials=3, timesteps=4096, n_envs=4)
+    shipped = SweepSettings.from_options(space=space, trials=3, timesteps=4096, n_envs=8)
     assert "entry" in shipped.differences(settings), "another base file is another sweep"
 
 
@@ -397,3 +401,8 @@ def test_the_space_files_sit_next_to_the_hyperparameters():
     for algo in ("ppo", "sac", "td3"):
         content = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}_space.yml").read_text())
         assert list(content) == [qcar_gym.ENV_ID]
+
+
+def test_cars_that_do_not_divide_into_the_shipped_groups_are_refused_before_a_trial():
+    with pytest.raises(ValueError, match="do not divide into the 8 groups"):
+        SweepSettings.from_options(timesteps=4096, n_envs=4)
