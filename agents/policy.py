@@ -7,6 +7,7 @@ unless ``trust=True``.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,7 +67,7 @@ class TrainedPolicy:
         self.config = config
         self.frame_stack = frame_stack
 
-    @property
+    @functools.cached_property
     def layout(self) -> ObservationLayout:
         """The observation the policy was trained on (channels and scales)."""
         return EnvSetup.from_kwargs(**self.env_kwargs).layout
@@ -89,6 +90,13 @@ class TrainedPolicy:
         SB3's ``VecFrameStack`` does: zeros before the first, which an ``episode_start`` (or a
         None ``state``) brings back."""
         obs = np.asarray(obs, dtype=np.float32)
+        channels = len(self.layout.names)
+        if obs.ndim == 0 or obs.shape[-1] != channels:
+            raise ValueError(
+                f"the policy reads {channels} channels {list(self.layout.names)}, the "
+                f"observation has shape {obs.shape}: for an env with other channels (e.g. no "
+                "actuator lag) predict through policy.for_env(env)"
+            )
         if self.normalizer is not None and self.normalizer.norm_obs:
             obs = self.normalizer.normalize_obs(obs).astype(np.float32)
         if self.frame_stack > 1:
@@ -287,10 +295,11 @@ class RunSettings:
 def load_policy(path: str | Path | None = None, *, trust: bool = False) -> TrainedPolicy:
     """Load a run folder or model file of ``train.py``, or a shipped policy by name.
 
-    ``load_policy()`` (or ``"full"``) is the shipped full-observation policy,
+    ``load_policy()`` (or ``"full"``) is the shipped full-observation policy (a nominal 2 ms
+    actuator lag, so its observation has the actuator's torque limit too),
     ``load_policy("sensors")`` the shipped policy for the production sensors (wheel speed and
-    accelerometer, trained with sensor noise and actuator lag); their ``env_kwargs`` say how
-    each was trained.
+    accelerometer); both were trained with sensor noise and actuator lag, and their
+    ``env_kwargs`` say how. ``policy.for_env(env)`` runs one on an env with other channels.
 
     A run folder gives its ``best/model.zip`` (best on the validation scenarios) if there is
     one, else its final ``model.zip``. The run's ``config.json`` (next to the model or in its

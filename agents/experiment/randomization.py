@@ -75,16 +75,22 @@ class Randomization:
         """``ValueError`` unless every group observes the channels of ``env_kwargs`` itself,
         the env the run validates and is evaluated in: a lag in every group but none in
         ``env_kwargs`` adds the actuator channel to the training observation only."""
-        from qcar_gym.envs.setup import EnvSetup
+        from agents.experiment.checks import check_env_kwargs
 
-        nominal = EnvSetup.from_kwargs(**env_kwargs).layout.names
+        nominal = check_env_kwargs(env_kwargs).layout
         for group in self.groups():
-            names = EnvSetup.from_kwargs(**{**env_kwargs, **group}).layout.names
-            if names != nominal:
+            layout = check_env_kwargs({**env_kwargs, **group}).layout
+            if layout.names != nominal.names:
+                advice = (
+                    "give env_kwargs a nominal actuator_time_constant > 0 when randomize "
+                    "varies the lag"
+                    if layout.actuator
+                    else "use lags > 0 in randomize when env_kwargs have one"
+                )
                 raise ValueError(
-                    f"randomize group {group} observes {list(names)}, but env_kwargs (the "
-                    f"validation and evaluation env) observe {list(nominal)}: give env_kwargs "
-                    "a nominal actuator_time_constant > 0 when randomize varies the lag"
+                    f"randomize group {group} observes {list(layout.names)}, but env_kwargs "
+                    f"(the validation and evaluation env) observe {list(nominal.names)}: "
+                    f"{advice}"
                 )
 
     def group_size(self, n_envs: int) -> int:

@@ -92,3 +92,26 @@ def test_a_run_config_with_such_groups_is_refused_before_any_file(tmp_path):
     with pytest.raises(ValueError, match="nominal actuator_time_constant"):
         RunConfig.from_options(algo="ppo", hyperparams=path, out=tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_an_ideal_actuator_group_against_a_lagged_nominal_env_is_refused():
+    ideal = Randomization.from_entry({"actuator_time_constant": [0.0]})
+    with pytest.raises(ValueError, match="use lags > 0 in randomize"):
+        ideal.check_env_kwargs({**BASE, "actuator_time_constant": 0.01})
+
+
+def test_a_sweep_checks_the_groups_against_its_base_env(tmp_path):
+    import yaml
+
+    from agents.sweep.settings import SweepSettings
+
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
+    extras = {"randomize": {"actuator_time_constant": [0.002, 0.01]}}
+    path = tmp_path / "lag.yml"
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    with pytest.raises(ValueError, match="nominal actuator_time_constant"):
+        SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
+    entry["env_kwargs"]["no_such_argument"] = 1
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    with pytest.raises(ValueError, match="no_such_argument"):
+        SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)

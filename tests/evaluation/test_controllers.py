@@ -68,6 +68,7 @@ def test_the_shipped_policy_is_labelled_by_its_algorithm():
         "control_period": 0.004,
         "surface": "random_wide",
         "action_mapping": "log",
+        "actuator_time_constant": 0.002,
     }
     env = spec.make_env()
     action, _ = spec.make(env).predict(env.reset(seed=0)[0])
