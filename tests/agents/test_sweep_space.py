@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 import qcar_gym
-from agents.sweep import SearchSpace, SweepSettings, parse_seeds
+from agents.sweep import SearchSpace, SweepSettings, missing_packages, parse_seeds
 from agents.sweep.settings import recorded_settings
 from agents.sweep.space import space_path, write_entry
 from agents.training import HYPERPARAMS_DIR, PROJECT_SECTION, load_hyperparams
@@ -376,7 +376,9 @@ def test_the_record_gives_the_same_settings_back(tmp_path):
     )
     assert settings.hyperparams == str(base) and settings.entry == load_hyperparams("ppo", base)
     record = json.loads(json.dumps(settings.record(), default=str))
-    assert record["versions"]["ray"] and record["versions"]["stable_baselines3"]
+    assert record["versions"]["stable_baselines3"]
+    if not missing_packages():  # the lowest-versions run installs no Ray
+        assert record["versions"]["ray"]
     (tmp_path / "sweep.json").write_text(json.dumps(record))
     again = recorded_settings(tmp_path)
     assert again == settings and again.differences(settings) == []
