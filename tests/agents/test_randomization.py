@@ -80,15 +80,21 @@ def test_the_groups_must_observe_what_the_validation_env_observes():
     Randomization.from_entry({"sensor_noise": [0.0, 0.03]}).check_env_kwargs(BASE)
 
 
-def test_a_run_config_with_such_groups_is_refused_before_any_file(tmp_path):
+def _lag_groups_yaml(path, **env_kwargs):
+    """A hyperparameter file with lag groups over ``BASE`` + ``env_kwargs`` (no nominal lag)."""
     import yaml
 
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
+    entry["env_kwargs"].update(env_kwargs)
+    extras = {"randomize": {"actuator_time_constant": [0.002, 0.01]}}
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    return path
+
+
+def test_a_run_config_with_such_groups_is_refused_before_any_file(tmp_path):
     from agents.experiment.config import RunConfig
 
-    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
-    extras = {"randomize": {"actuator_time_constant": [0.002, 0.01]}}
-    path = tmp_path / "lag.yml"
-    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    path = _lag_groups_yaml(tmp_path / "lag.yml")
     with pytest.raises(ValueError, match="nominal actuator_time_constant"):
         RunConfig.from_options(algo="ppo", hyperparams=path, out=tmp_path / "run")
     assert not (tmp_path / "run").exists()
@@ -101,17 +107,11 @@ def test_an_ideal_actuator_group_against_a_lagged_nominal_env_is_refused():
 
 
 def test_a_sweep_checks_the_groups_against_its_base_env(tmp_path):
-    import yaml
-
     from agents.sweep.settings import SweepSettings
 
-    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
-    extras = {"randomize": {"actuator_time_constant": [0.002, 0.01]}}
-    path = tmp_path / "lag.yml"
-    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    path = _lag_groups_yaml(tmp_path / "lag.yml")
     with pytest.raises(ValueError, match="nominal actuator_time_constant"):
         SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
-    entry["env_kwargs"]["no_such_argument"] = 1
-    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    path = _lag_groups_yaml(tmp_path / "bad.yml", no_such_argument=1)
     with pytest.raises(ValueError, match="no_such_argument"):
         SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
