@@ -6,6 +6,7 @@ Measures in one run (after a warm-up that compiles the kernels), so the figures 
   in steps per second;
 * the batched SB3 VecEnv with 16 / 64 / 256 cars, with each kernel (``auto``, ``serial``,
   ``parallel``), and Gymnasium's native vector env with 256 cars, in car-steps per second;
+* ``--breakdown``: where a step of 256 batched cars goes (kernel, new episodes, Python);
 * ``--scale 1000,10000,100000``: the batched env with that many cars on ISO class A roads from
   a pool of 64 (``road_pool``): memory per car beyond the shared road tables, and car-steps/s;
 * robustness: ``--robustness-steps`` (default 10⁶) steps with random actions over all surfaces and
@@ -66,6 +67,43 @@ def vector_rate(num_envs: int, steps: int) -> float:
     env = gym.make_vec(qcar_gym.ENV_ID, num_envs, vectorization_mode="vector_entry_point")
     env.reset(seed=0)
     return _timed_steps(env.step, num_envs, steps, seed=0)
+
+
+def step_breakdown(num_envs: int, steps: int, seed: int = 0) -> dict[str, float]:
+    """Where a batched step goes [µs per step]: the compiled kernel, the new episodes of the cars
+    that stopped (``CarBatch.start``) and the Python around them; random actions."""
+    venv = qcar_gym.make_batched_vec_env(num_envs, seed=seed)
+    venv.reset()
+    batch = venv.vector.batch
+    spent = {"kernel": 0.0, "new_episodes": 0.0}
+    starts = [0]
+    kernel, start = batch.step, batch.start
+
+    def timed_kernel() -> None:
+        t = time.perf_counter()
+        kernel()
+        spent["kernel"] += time.perf_counter() - t
+
+    def timed_start(car: int) -> None:
+        t = time.perf_counter()
+        start(car)
+        spent["new_episodes"] += time.perf_counter() - t
+        starts[0] += 1
+
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1.0, 1.0, size=(steps + 200, num_envs, 1)).astype(np.float32)
+    for a in actions[:200]:  # past the first episodes' starts
+        venv.step(a)
+    batch.step, batch.start = timed_kernel, timed_start  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    for a in actions[200:]:
+        venv.step(a)
+    total = time.perf_counter() - t0
+    per_step = {k: v / steps * 1e6 for k, v in spent.items()}
+    per_step["python"] = total / steps * 1e6 - sum(per_step.values())
+    per_step["new_episodes_per_step"] = starts[0] / steps
+    per_step["car_steps_per_s"] = num_envs * steps / total
+    return per_step
 
 
 def scale(num_envs: int, steps: int) -> dict[str, float]:
@@ -137,6 +175,10 @@ def main(argv: list[str] | None = None) -> None:
         "--scale", default="", help="car counts for the scale test, e.g. 1000,10000"
     )
     parser.add_argument("--scale-steps", type=int, default=20, help="steps per scale test")
+    parser.add_argument(
+        "--breakdown", action="store_true",
+        help="also time the parts of a 256-car step (kernel, new episodes, Python)",
+    )  # fmt: skip
     parser.add_argument("--json", help="also write the results to this JSON file")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
@@ -148,6 +190,14 @@ def main(argv: list[str] | None = None) -> None:
     batched_rate(32, 10, "auto")
     results, rows = _throughput(args)
     print_table("Env throughput (random actions)", ["env", "cars", "kernel", "steps/s"], rows)
+    if args.breakdown:
+        parts = step_breakdown(256, args.batch_steps)
+        results["breakdown_256"] = parts
+        print(
+            f"256-car step: kernel {parts['kernel']:.0f} µs + new episodes "
+            f"{parts['new_episodes']:.0f} µs ({parts['new_episodes_per_step']:.3f} per step) + "
+            f"Python {parts['python']:.0f} µs ({parts['car_steps_per_s']:,.0f} car-steps/s)"
+        )
     counts = [int(c) for c in args.scale.split(",") if c.strip()]
     if counts:
         scaled = [scale(n, args.scale_steps) for n in counts]
