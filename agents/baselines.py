@@ -272,6 +272,28 @@ class SpeedObserver:
         self.p_vv = self.p_vw = self.p_ww = 0.0  # covariance [m²/s²]
         self.hidden = 0.0  # speed change the accelerometer's range may have hidden [m/s]
 
+    @classmethod
+    def for_layout(cls, layout: Any, step: float, sensor_noise: float) -> SpeedObserver:
+        """The observer of an observation ``layout`` (an :class:`~qcar_gym.envs.spec.
+        ObservationLayout` with the wheel speed and both accelerations) whose channels carry
+        noise of std ``sensor_noise`` × their scale, read every ``step`` [s]."""
+
+        def noise(name: str) -> float:
+            return sensor_noise * layout.scale(name)
+
+        def limit(name: str) -> float:
+            high = float(layout.high[layout.index(name)])
+            return high * layout.scale(name) - NOISE_SIGMAS * noise(name)
+
+        return cls(
+            step,
+            noise("wheel_speed"),
+            noise("wheel_acceleration"),
+            noise("longitudinal_acceleration"),
+            limit("wheel_acceleration"),
+            limit("longitudinal_acceleration"),
+        )
+
     def update(self, wheel: float, wheel_accel: float, accel: float) -> None:
         """One period: wheel speed [m/s], wheel and body acceleration [m/s²] as measured."""
         if math.isnan(self.wheel):
@@ -493,6 +515,8 @@ class RuleBasedABS(BaseController):
         super().__init__(env)
         layout = self.layout
         noise = float(self._base.sensor_noise)
+        #: The env's sensor noise, a share of each channel's scale [-].
+        self.noise = noise
         h = self.control_period
         #: τ_a of the env's hydraulic actuator [s].
         self.actuator_time = float(self._base.actuator_time_constant)
@@ -518,21 +542,9 @@ class RuleBasedABS(BaseController):
         self.actuator_gain = _smoothing(h, self.actuator_time)
         self.reset()
 
-    def _range_limit(self, name: str, noise: float) -> float:
-        """|value| [SI] above which a sample of ``name`` may have been clipped."""
-        i, scale = self._channels[name]
-        return float(self.layout.high[i]) * scale - NOISE_SIGMAS * noise
-
     def reset(self) -> None:
         super().reset()
-        self.observer = SpeedObserver(
-            self.control_period,
-            self.speed_noise,
-            self.wheel_accel_noise,
-            self.accel_noise,
-            self._range_limit("wheel_acceleration", self.wheel_accel_noise),
-            self._range_limit("longitudinal_acceleration", self.accel_noise),
-        )
+        self.observer = SpeedObserver.for_layout(self.layout, self.control_period, self.noise)
         self.phase = PHASE_BUILD
         self.first_cycle = True
         self.torque = 0.0  # desired T_B^mx [Nm]
@@ -726,9 +738,12 @@ class RuleBasedABS(BaseController):
 #: Closed-loop bandwidth of the slip loop, ω_p [1/s]: K_p = ω_p Θ_W v / r_ref [Nm per unit slip]
 #: (the wheel integrates the torque error, λ̇ ≈ r_ref ΔT/(Θ_W v)).
 ORACLE_BANDWIDTH = 200.0
-#: Bounds of ω_p: ω_p h_c ≤ ORACLE_SAMPLING_LIMIT, ω_p τ ≤ ORACLE_ACTUATOR_LIMIT [-].
+#: Bounds of ω_p: ω_p h_c ≤ ORACLE_SAMPLING_LIMIT, ω_p τ ≤ ORACLE_ACTUATOR_LIMIT [-], or
+#: ω_p τ ≤ ORACLE_INVERTED_ACTUATOR_LIMIT with the lag inverted (a first-order actuator without
+#: a rate limit), where τ bounds ω_p only while the inverted command saturates.
 ORACLE_SAMPLING_LIMIT = 1.0
 ORACLE_ACTUATOR_LIMIT = 0.5
+ORACLE_INVERTED_ACTUATOR_LIMIT = 4.0
 #: Integral corner ω_i [1/s]: the integrator adds K_p ω_i ∫e dt [Nm].
 ORACLE_INTEGRAL_CORNER = 40.0
 #: Share of the peak-friction torque μ_peak F_z,static r_ref applied as feedforward [-].
@@ -752,6 +767,15 @@ class OracleSlipController(BaseController):
     :data:`ORACLE_SAMPLING_LIMIT` / h_c for long control periods and to
     :data:`ORACLE_ACTUATOR_LIMIT` / τ with the hydraulic actuator on.
 
+    A first-order actuator without a rate limit (lag τ > 0, ``actuator_rate_limit`` inf, the
+    env's exact exponential step) is inverted: the command u = (T − a T_a)/(1 − a),
+    a = exp(−h_c/τ), T_a the actuator's present torque limit (from the snapshot), would bring
+    T_a to T within one control period; it is clipped to [0, T_max], and the integrator is
+    frozen while that clip holds it back. The lag then bounds the loop only at ω_p τ ≤
+    :data:`ORACLE_INVERTED_ACTUATOR_LIMIT`. Without it, at ω_p τ ≤ 0.5, it stopped from 100 km/h
+    on dry with a 10 ms lag in 1.12 × d_ideal (1.02 on an ideal actuator); with a rate limit it
+    is not inverted.
+
     This is the practical upper bound that a learned policy is measured against: on a flat
     road from 100 km/h it stops within 2 % of d_ideal = v0²/(2 μ_peak g) (dry, where the
     strong load swings of the quarter car cost a little) and within 0.3 % on wet, snow, ice.
@@ -770,10 +794,17 @@ class OracleSlipController(BaseController):
         self.wheel_radius = float(self._base.wheel_radius)  # r_ref [m]
         # ω_p, limited by the sampling (ω_p h_c ≤ c_h) and by a hydraulic actuator's lag τ
         # (ω_p τ ≤ c_τ), either of which would otherwise make the loop ring
-        bandwidth = min(ORACLE_BANDWIDTH, ORACLE_SAMPLING_LIMIT / self.control_period)
+        h = self.control_period
         tau = float(self._base.actuator_time_constant)
+        rate_limit = float(self._base.setup.arguments["actuator_rate_limit"])
+        inverted = tau > 0.0 and math.isinf(rate_limit)
+        #: a = exp(−h_c/τ), the share of the actuator's torque left after one control period
+        #: (0: the lag is not inverted: no actuator, or one with a rate limit).
+        self.actuator_decay = math.exp(-h / tau) if inverted else 0.0
+        bandwidth = min(ORACLE_BANDWIDTH, ORACLE_SAMPLING_LIMIT / h)
         if tau > 0.0:
-            bandwidth = min(bandwidth, ORACLE_ACTUATOR_LIMIT / tau)
+            limit = ORACLE_INVERTED_ACTUATOR_LIMIT if inverted else ORACLE_ACTUATOR_LIMIT
+            bandwidth = min(bandwidth, limit / tau)
         self.bandwidth = bandwidth  # [1/s]
         self.reset()
 
@@ -791,11 +822,16 @@ class OracleSlipController(BaseController):
         speed = max(car.vehicle_speed, SLIP_SPEED_FLOOR)
         gain = self.bandwidth * self.wheel_inertia * speed / self.wheel_radius
         torque = self.feedforward + gain * error + self.integral
-        saturated_high = torque >= self.torque_max and error > 0.0
-        saturated_low = torque <= 0.0 and error < 0.0
+        command = torque
+        if self.actuator_decay > 0.0:  # the command that brings T_a to T in one period
+            wanted = min(max(torque, 0.0), self.torque_max)
+            decay = self.actuator_decay
+            command = (wanted - decay * car.brake_torque_limit) / (1.0 - decay)
+        saturated_high = command >= self.torque_max and error > 0.0
+        saturated_low = command <= 0.0 and error < 0.0
         if not (saturated_high or saturated_low):
             self.integral += gain * ORACLE_INTEGRAL_CORNER * error * self.control_period
             self.integral = min(
                 max(self.integral, -self.feedforward), self.torque_max - self.feedforward
             )
-        return _command_to_action(torque / self.torque_max, self.action_mapping)
+        return _command_to_action(command / self.torque_max, self.action_mapping)

@@ -2,7 +2,8 @@
 observation (DAgger), before the policy is trained on the env's reward.
 
 The teacher is :class:`agents.OracleSlipController`, which reads the true slip λ and the slip
-at the friction peak λ* from the simulator: what no sensor measures. The student is the actor
+at the friction peak λ* from the simulator: what no sensor measures (and inverts the actuator's
+lag, which it knows). The student is the actor
 of an SB3 policy (its ``mlp_extractor`` policy branch and ``action_net``) on the observation
 the env gives (normalised as in training, and stacked when ``frame_stack`` > 1). DAgger (Ross,
 Gordon & Bagnell, AISTATS 2011): round 0 lets the teacher drive and records its actions; every
@@ -27,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.baselines import OracleSlipController
 from qcar_gym import reporting
 
 
@@ -184,6 +186,7 @@ def distill(
     normalizer: Any = None,
     frames: int = 1,
     groups: Sequence[Mapping[str, Any]] = ({},),
+    speed_estimate: bool = False,
     seed: int = 0,
     progress: bool = True,
 ) -> list[dict[str, float]]:
@@ -193,6 +196,9 @@ def distill(
         model: an SB3 on-policy model with an ``ActorCriticPolicy`` (PPO).
         env_kwargs: the training env's arguments; each env adds one of ``groups`` (the
             randomised arguments, dealt out in turn).
+        speed_estimate: the student sees the speed estimates too (:mod:`agents.estimation`,
+            designed for ``env_kwargs``' noise as in training); the teacher reads the env's
+            own observation.
         config: rounds, steps and the fit's settings.
         normalizer: the training ``VecNormalize`` (or None): its observation statistics are
             updated with round 0's observations and used for every observation; its reward
@@ -206,13 +212,17 @@ def distill(
         fit), ``teacher_share`` (1 in round 0, then 0) and ``student_action_error`` (RMS
         difference between the student's and the teacher's actions in the states of the round).
     """
-    from agents.baselines import OracleSlipController
+    from agents.estimation import SpeedEstimateObservation
     from qcar_gym.envs import QuarterCarBrakeEnv
 
-    envs = [
+    envs: list[Any] = [
         QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
     ]
     teachers = [OracleSlipController(env) for env in envs]
+    own = envs[0].observation_space.shape[0]  # the width of the env's own observation
+    if speed_estimate:
+        noise = float(env_kwargs.get("sensor_noise", 0.0))
+        envs = [SpeedEstimateObservation(env, noise) for env in envs]
     width = envs[0].observation_space.shape[0]
     gamma = config.gamma if config.gamma is not None else float(getattr(model, "gamma", 0.99))
     policy = model.policy
@@ -249,7 +259,10 @@ def distill(
             while steps < config.steps:
                 student = _student_actions(policy, stacks.data)
                 teacher = np.stack(
-                    [t.predict(raw[i], episode_start=starts[i])[0] for i, t in enumerate(teachers)]
+                    [
+                        t.predict(raw[i, :own], episode_start=starts[i])[0]
+                        for i, t in enumerate(teachers)
+                    ]
                 )
                 round_x.append(stacks.data.copy())
                 round_y.append(teacher.astype(np.float32))

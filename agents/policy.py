@@ -48,7 +48,9 @@ class TrainedPolicy:
 
     ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
     follows SB3's convention. ``env_kwargs`` are the env arguments the policy was trained with
-    (control period, observation kind, ...): build the evaluation env with them.
+    (control period, observation kind, ...): build the evaluation env with them. A policy
+    trained with ``speed_estimate`` computes the estimates from the observations it is given
+    (:mod:`agents.estimation`); its ``state`` is then an :class:`EstimatorState`.
     """
 
     def __init__(
@@ -59,6 +61,7 @@ class TrainedPolicy:
         path: Path,
         config: dict,
         frame_stack: int = 1,
+        speed_estimate: bool = False,
     ):
         self.model = model
         self.normalizer = normalizer
@@ -66,6 +69,8 @@ class TrainedPolicy:
         self.path = path
         self.config = config
         self.frame_stack = frame_stack
+        #: Whether the policy reads the speed estimates (:mod:`agents.estimation`) too.
+        self.speed_estimate = speed_estimate
 
     @functools.cached_property
     def layout(self) -> ObservationLayout:
@@ -97,13 +102,37 @@ class TrainedPolicy:
                 f"observation has shape {obs.shape}: for an env with other channels (e.g. no "
                 "actuator lag) predict through policy.for_env(env)"
             )
+        estimator = None
+        if self.speed_estimate:
+            obs, estimator = self._with_estimates(obs, state, episode_start)
+            state = estimator.stack
         if self.normalizer is not None and self.normalizer.norm_obs:
             obs = self.normalizer.normalize_obs(obs).astype(np.float32)
         if self.frame_stack > 1:
             state = self._stacked(obs, state, episode_start)
             obs = state
         action, _ = self.model.predict(obs, deterministic=deterministic)
+        if estimator is not None:
+            return action, EstimatorState(estimator.estimates, state)
         return action, state
+
+    def _with_estimates(
+        self, obs: np.ndarray, state: Any, episode_start: Any
+    ) -> tuple[np.ndarray, EstimatorState]:
+        """``obs`` with the speed estimates appended, and the state that carries them on."""
+        from agents.estimation import SpeedEstimates
+
+        rows = obs.reshape(-1, obs.shape[-1])
+        if not isinstance(state, EstimatorState) or len(state.estimates) != len(rows):
+            estimates = SpeedEstimates.for_env_kwargs(self.env_kwargs, len(rows))
+            state, starts = EstimatorState(estimates), np.ones(len(rows), dtype=bool)
+        else:
+            state = EstimatorState(state.estimates.copy(), state.stack)  # the caller's is kept
+            starts = np.zeros(len(rows), dtype=bool)
+            if episode_start is not None:
+                starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+        wide = state.estimates.append(rows, starts)
+        return wide.reshape(*obs.shape[:-1], wide.shape[-1]), state
 
     def _stacked(self, obs: np.ndarray, state: Any, episode_start: Any) -> np.ndarray:
         width = obs.shape[-1]
@@ -122,6 +151,15 @@ class TrainedPolicy:
 
     def __repr__(self) -> str:
         return f"TrainedPolicy({str(self.path)!r}, algo={self.config.get('algo')!r})"
+
+
+@dataclass
+class EstimatorState:
+    """The ``state`` of a policy with speed estimates: each env's filter and, with
+    ``frame_stack`` > 1, the stacked observations."""
+
+    estimates: Any  # agents.estimation.SpeedEstimates
+    stack: np.ndarray | None = None
 
 
 class ChannelAdapter:
@@ -254,10 +292,12 @@ class RunSettings:
     arguments: dict[str, Any]  # the algorithm's constructor arguments (model_arguments)
     normalized: bool  # whether training wrapped the env in a VecNormalize
     frame_stack: int = 1  # observations stacked for the model (the Zoo's frame_stack)
+    speed_estimate: bool = False  # the speed estimates appended (agents.estimation)
 
     @classmethod
     def from_config(cls, config: dict[str, Any], config_file: Path) -> RunSettings:
         """:class:`PolicyLoadError` naming ``config_file`` for an unknown algo or bad entry."""
+        from agents.estimation import wants_estimates, widened_space
         from agents.training import (
             ALGORITHMS,
             frame_stack,
@@ -276,10 +316,13 @@ class RunSettings:
             setup = EnvSetup.from_kwargs(**env_kwargs)
             arguments = model_arguments(algo, hyperparams)
             normalized = normalize_arguments(hyperparams) is not None
+            estimates = wants_estimates(hyperparams)
         except (TypeError, ValueError, KeyError) as error:
             raise PolicyLoadError(f"run config {str(config_file)!r} is invalid: {error}") from None
         frames = frame_stack(hyperparams)
         space = setup.observation_space()
+        if estimates:
+            space = widened_space(space)
         return cls(
             algo,
             ALGORITHMS[algo],
@@ -289,6 +332,7 @@ class RunSettings:
             arguments,
             normalized,
             frames,
+            estimates,
         )
 
 
@@ -339,7 +383,13 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
         raise PolicyLoadError(str(error)) from None
     normalizer = _normalizer_for(model_file, settings, trust)
     return TrainedPolicy(
-        model, normalizer, settings.env_kwargs, model_file, config, settings.frame_stack
+        model,
+        normalizer,
+        settings.env_kwargs,
+        model_file,
+        config,
+        settings.frame_stack,
+        settings.speed_estimate,
     )
 
 

@@ -26,6 +26,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import LinearSchedule
 
 import qcar_gym
+from agents.estimation import wants_estimates
 from agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZER_FILE, NORMALIZER_SUFFIX
 from agents.serialization import save_model, save_normalizer
 from qcar_gym.files import file_set, write_json
@@ -38,9 +39,10 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: id's entry): training steps of this project's own, merged into the entry by
 #: :func:`load_hyperparams`. ``distill``: the teacher-student warm start
 #: (:mod:`agents.distillation`); ``randomize``: groups of cars with other sensor noise and lag
-#: (:mod:`agents.experiment.randomization`).
+#: (:mod:`agents.experiment.randomization`); ``speed_estimate``: the reference-speed and slip
+#: estimates as extra inputs (:mod:`agents.estimation`).
 PROJECT_SECTION = "qcar-gym"
-PROJECT_KEYS = ("distill", "randomize")
+PROJECT_KEYS = ("distill", "randomize", "speed_estimate")
 
 RUN_KEYS = (
     "n_timesteps",
@@ -218,7 +220,11 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None) -> dict[s
         raise HyperparameterError(
             f"{file}: unknown key(s) {unknown} for {algo}; allowed: {sorted(allowed)}"
         )
-    for key in ("normalize", "policy_kwargs", "env_kwargs", *PROJECT_KEYS):
+    try:
+        wants_estimates(entry)
+    except ValueError as error:
+        raise HyperparameterError(f"{file}: {error}") from None
+    for key in ("normalize", "policy_kwargs", "env_kwargs", "distill", "randomize"):
         value = entry.get(key)
         if value is not None and not isinstance(value, (dict, bool)):
             raise HyperparameterError(

@@ -108,9 +108,9 @@ def grid_cells(grid: dict[str, Sequence[Any]], jumps: Iterable[tuple]) -> list[C
 def stop(env: QuarterCarBrakeEnv, controller: Any, seed: int, options: dict) -> dict[str, Any]:
     """One stop without traces: the final info and whether it terminated."""
     obs, _ = env.reset(seed=seed, options=options)
-    episode_start = True
+    episode_start, state = True, None
     while True:
-        action, _ = controller.predict(obs, episode_start=episode_start)
+        action, state = controller.predict(obs, state, episode_start=episode_start)
         episode_start = False
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:

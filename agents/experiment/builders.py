@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 import qcar_gym
+from agents.estimation import VecSpeedEstimate, wants_estimates
 from agents.experiment.config import RunConfig
 from agents.experiment.randomization import Randomization, randomized_batched_env
 from agents.serialization import load_model, load_normalizer
@@ -35,7 +36,8 @@ def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
     Training: the batched env of ``n_envs`` cars (car i seeded ``seed + i``), or with a
     ``randomize`` entry one batched env per group of randomised arguments
     (:mod:`agents.experiment.randomization`). Validation: one
-    env cycling through VALIDATION_SCENARIOS. A resumed normaliser (read as data,
+    env cycling through VALIDATION_SCENARIOS. With ``speed_estimate`` both get the speed
+    estimates appended (:mod:`agents.estimation`). A resumed normaliser (read as data,
     :func:`agents.serialization.load_normalizer`) continues its statistics; the validation
     normaliser is frozen (the EvalCallback syncs it with the training one). Raises
     ``ValueError`` for bad env arguments or a normaliser that does not fit.
@@ -47,12 +49,14 @@ def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
         )
     else:
         cars = qcar_gym.make_batched_vec_env(config.n_envs, seed=config.seed, **config.env_kwargs)
-    venv: VecEnv = VecMonitor(cars)
-    eval_env = VecMonitor(
-        DummyVecEnv(
-            [lambda: ScenarioCycle(QuarterCarBrakeEnv(**config.env_kwargs), VALIDATION_SCENARIOS)]
-        )
+    validation: VecEnv = DummyVecEnv(
+        [lambda: ScenarioCycle(QuarterCarBrakeEnv(**config.env_kwargs), VALIDATION_SCENARIOS)]
     )
+    if wants_estimates(config.hyperparams):  # both alike: SB3 syncs their wrappers in step
+        cars = VecSpeedEstimate(cars, config.env_kwargs)
+        validation = VecSpeedEstimate(validation, config.env_kwargs)
+    venv: VecEnv = VecMonitor(cars)
+    eval_env = VecMonitor(validation)
     if config.normalize is not None:
         resumed = config.resume.normalizer if config.resume else None
         if resumed is not None:

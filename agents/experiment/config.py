@@ -11,6 +11,7 @@ from typing import Any
 
 import qcar_gym
 from agents.distillation import DistillationConfig
+from agents.estimation import wants_estimates
 from agents.experiment.checks import check_env_kwargs, check_options
 from agents.experiment.folders import ResumePoint, RunFolder, _now, _same_folder, check_folder
 from agents.experiment.randomization import Randomization
@@ -105,6 +106,7 @@ class RunConfig:
                 f"{point.num_timesteps} steps already: give a larger total to train on"
             )
         DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
+        wants_estimates(entry)
         randomization = Randomization.from_entry(entry.get("randomize"))
         if randomization is not None:
             randomization.group_size(n_envs)  # ValueError before any file

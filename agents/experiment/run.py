@@ -16,6 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv
 
 from agents.distillation import DistillationConfig, distill
+from agents.estimation import wants_estimates
 from agents.experiment.builders import build_envs, build_model
 from agents.experiment.callbacks import EvaluationLog, SignalStop
 from agents.experiment.config import RunConfig
@@ -192,6 +193,7 @@ class Experiment:
             normalizer=self.model.get_vec_normalize_env(),
             frames=frame_stack(config.hyperparams),
             groups=randomization.groups() if randomization else ({},),
+            speed_estimate=wants_estimates(config.hyperparams),
             seed=config.seed,
             progress=progress,
         )

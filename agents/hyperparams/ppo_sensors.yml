@@ -1,10 +1,12 @@
 # PPO for QuarterCarBrake-v0 on the production sensors only (wheel speed, accelerometer and the
 # brake actuator's state): `python train.py --hyperparams agents/hyperparams/ppo_sensors.yml`.
 # As ppo.yml, plus: the last 16 observations (64 ms) stacked, since one sample of the wheel speed
-# says nothing of the slip; and, in the `qcar-gym` section, training cars in 16 groups of sensor
-# noise × actuator lag (agents/experiment/randomization.py), the nominal car below (noise 0.01,
-# 10 ms lag) being the validation's. The Zoo ignores that section and would train on the nominal
-# car only.
+# says nothing of the slip; and, in the `qcar-gym` section, the speed estimates of a production
+# ABS's reference-speed filter as two more inputs (`speed_estimate`, agents/estimation.py: v̂ from
+# the accelerometer and the wheel speed, and the slip λ̂ read off it), and training cars in 16
+# groups of sensor noise × actuator lag (agents/experiment/randomization.py), the nominal car
+# below (noise 0.01, 10 ms lag) being the validation's. The Zoo ignores that section and would
+# train on the nominal car only, without the estimates.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
   policy: MlpPolicy
@@ -34,6 +36,7 @@ QuarterCarBrake-v0:
     actuator_time_constant: 0.01
 qcar-gym:
   distill: {rounds: 12, steps: 150000}
+  speed_estimate: true
   randomize:
     sensor_noise: [0.0, 0.01, 0.02, 0.03]
     actuator_time_constant: [0.002, 0.01, 0.02, 0.03]

@@ -297,8 +297,28 @@ def test_oracle_bandwidth_respects_the_control_period_and_the_actuator():
     assert default.bandwidth == B.ORACLE_BANDWIDTH
     slow = OracleSlipController(make_env("dry", control_period=0.02))
     assert slow.bandwidth == pytest.approx(B.ORACLE_SAMPLING_LIMIT / 0.02)
-    lagging = OracleSlipController(make_env("dry", actuator_time_constant=0.02))
-    assert lagging.bandwidth == pytest.approx(B.ORACLE_ACTUATOR_LIMIT / 0.02)
+    lagging = OracleSlipController(make_env("dry", actuator_time_constant=0.03))
+    assert lagging.bandwidth == pytest.approx(B.ORACLE_INVERTED_ACTUATOR_LIMIT / 0.03)
+    assert lagging.actuator_decay == pytest.approx(np.exp(-lagging.control_period / 0.03))
+    assert default.actuator_decay == 0.0
+    # a rate-limited actuator is not inverted: the loop is slowed to its lag instead
+    limited = make_env("dry", actuator_time_constant=0.03, actuator_rate_limit=2e4)
+    rate_limited = OracleSlipController(limited)
+    assert rate_limited.actuator_decay == 0.0
+    assert rate_limited.bandwidth == pytest.approx(B.ORACLE_ACTUATOR_LIMIT / 0.03)
+
+
+@pytest.mark.parametrize("surface", ["dry", "wet"])
+def test_oracle_inverts_the_actuator_lag(flat_runs, surface):
+    """With a 10 ms lag the oracle commands past its wanted torque so that the actuator gets
+    there within a period: it stops within 2 % of d_ideal of its stop on an ideal actuator
+    (without the inversion, at ω_p τ ≤ 0.5: 1.12 against 1.02 × d_ideal on dry)."""
+    env = make_env(surface, actuator_time_constant=0.01)
+    lagging = run_episode(env, OracleSlipController(env), seed=0)
+    ideal = flat_runs(surface)["oracle"]
+    ratio = lagging["stopping_distance"] / lagging["d_ideal"]
+    assert ratio < ideal["stopping_distance"] / ideal["d_ideal"] + 0.02
+    assert lagging["length"] > 0 and not lagging["truncated"]
 
 
 def test_the_docstring_table_lists_the_tuned_constants():
