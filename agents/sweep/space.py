@@ -400,13 +400,14 @@ def _signature_default(key: str, owner: Any = None) -> Any:
 
 def write_entry(path: str | os.PathLike[str], entry: Mapping[str, Any], header: str = "") -> None:
     """Write ``entry`` as a Zoo hyperparameter file (``{env id: entry}``, and the project's
-    ``distill``/``randomize`` in the ``qcar-gym`` section), ``header`` as leading comment lines;
+    own keys, ``agents.training.PROJECT_KEYS``, in the ``qcar-gym`` section), ``header`` as leading comment lines;
     atomically."""
     from agents.training import PROJECT_KEYS, PROJECT_SECTION
     from qcar_gym.files import atomic_write_bytes
 
     comments = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    # the project's own steps (distill, randomize) in their section, which the Zoo ignores
+    # the project's own keys (distill, randomize, speed_estimate) in their section, which the
+    # Zoo ignores
     document: dict[str, Any] = {
         qcar_gym.ENV_ID: {k: v for k, v in entry.items() if k not in PROJECT_KEYS}
     }

@@ -135,26 +135,36 @@ qcar-gym:
 """
 
 
-def test_a_trained_policy_computes_the_estimates_as_training_did(tmp_path):
-    """A tiny run with ``speed_estimate``: the loaded policy's model reads the widened, stacked
-    observation, and its ``predict`` on the raw observations of a stop gives the actions the
-    training wrappers (VecSpeedEstimate, the frozen normaliser, VecFrameStack) give."""
+@pytest.fixture(scope="module")
+def tiny_estimating_policy(tmp_path_factory):
+    """A tiny run with ``speed_estimate`` (and a 3-frame stack), loaded."""
     import torch
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
 
     from agents.experiment import Experiment, RunConfig
-    from agents.policy import EstimatorState, load_policy
+    from agents.policy import load_policy
 
-    hyperparams = tmp_path / "tiny.yml"
+    folder = tmp_path_factory.mktemp("estimating")
+    hyperparams = folder / "tiny.yml"
     hyperparams.write_text(TINY_SENSORS_YAML)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        config = RunConfig.from_options(hyperparams=hyperparams, out=tmp_path / "run")
+        config = RunConfig.from_options(hyperparams=hyperparams, out=folder / "run")
         Experiment.create(config).run(progress=False)
     finally:
         torch.set_num_threads(threads)
-    policy = load_policy(tmp_path / "run")
+    return load_policy(folder / "run")
+
+
+def test_a_trained_policy_computes_the_estimates_as_training_did(tiny_estimating_policy):
+    """The loaded policy's model reads the widened, stacked observation, and its ``predict`` on
+    the raw observations of a stop gives the actions the training wrappers (VecSpeedEstimate,
+    the frozen normaliser, VecFrameStack) give."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNormalize
+
+    from agents.policy import EstimatorState
+
+    policy = tiny_estimating_policy
     assert policy.speed_estimate and policy.frame_stack == 3
     width = QuarterCarBrakeEnv(**policy.env_kwargs).observation_space.shape[0]
     assert policy.model.observation_space.shape == (3 * (width + 2),)
@@ -182,3 +192,34 @@ def test_a_trained_policy_computes_the_estimates_as_training_did(tmp_path):
         if terminated or truncated or steps == 200:
             break
     assert steps > 50
+
+
+def test_predict_keeps_one_filter_per_row_and_leaves_the_given_state_alone(
+    tiny_estimating_policy,
+):
+    """A batch of two stops gives each row what it gives alone; ``episode_start`` restarts a
+    row; the state passed in is not changed (calling twice with it gives the same action)."""
+    policy = tiny_estimating_policy
+    envs = [QuarterCarBrakeEnv(**policy.env_kwargs) for _ in range(2)]
+    obs = np.stack([env.reset(seed=20 + i)[0] for i, env in enumerate(envs)])
+    batch_state = None
+    single = [None, None]
+    starts = np.array([True, True])
+    for t in range(40):
+        actions, batch_state = policy.predict(obs, batch_state, starts)
+        for i in range(2):
+            alone, single[i] = policy.predict(obs[i], single[i], starts[i : i + 1])
+            # a batch of two goes through other matrix kernels than one row: ulps apart
+            np.testing.assert_allclose(actions[i], alone, rtol=0, atol=1e-6)
+        again, _ = policy.predict(obs, batch_state, np.array([False, False]))
+        twice, _ = policy.predict(obs, batch_state, np.array([False, False]))
+        np.testing.assert_array_equal(again, twice)
+        starts = np.array([False, t == 20])  # row 1 starts a new stop (same car, reset)
+        if starts[1]:
+            obs[1] = envs[1].reset(seed=99)[0]
+            obs[0] = envs[0].step(actions[0])[0]
+        else:
+            obs = np.stack([env.step(a)[0] for env, a in zip(envs, actions, strict=True)])
+    fresh, _ = policy.predict(obs[1], None)
+    restarted, _ = policy.predict(obs[1], single[1], np.array([True]))
+    np.testing.assert_array_equal(fresh, restarted)
