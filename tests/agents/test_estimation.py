@@ -223,3 +223,12 @@ def test_predict_keeps_one_filter_per_row_and_leaves_the_given_state_alone(
     fresh, _ = policy.predict(obs[1], None)
     restarted, _ = policy.predict(obs[1], single[1], np.array([True]))
     np.testing.assert_array_equal(fresh, restarted)
+
+
+def test_a_hyperparameter_file_with_a_bad_speed_estimate_is_refused(tmp_path):
+    from agents.training import HyperparameterError, load_hyperparams
+
+    path = tmp_path / "bad.yml"
+    path.write_text("QuarterCarBrake-v0:\n  n_timesteps: 100\nqcar-gym:\n  speed_estimate: 'yes'\n")
+    with pytest.raises(HyperparameterError, match="speed_estimate = 'yes' must be true or false"):
+        load_hyperparams("ppo", path)

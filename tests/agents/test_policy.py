@@ -38,8 +38,10 @@ def test_each_shipped_policy_says_how_it_was_trained(name):
         assert kwargs["observation"] == "sensors"
         assert (kwargs["sensor_noise"], kwargs["actuator_time_constant"]) == (0.01, 0.01)
         assert policy.frame_stack == 16
+        assert policy.speed_estimate  # the reference speed and slip estimates as inputs
     else:
         assert kwargs["actuator_time_constant"] == 0.002 and "sensor_noise" not in kwargs
         assert policy.frame_stack == 4
+        assert not policy.speed_estimate
     assert policy.config["hyperparams"]["distill"]["rounds"] >= 1
     assert policy.config["seed"] == 0  # the shipped seed (README: the seed statistics)
