@@ -351,7 +351,7 @@ def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("lag", ["0", "0.01"])
+@pytest.mark.parametrize("lag", ["0", "0.01", "0.03"])
 def test_shipped_policy_beats_the_locked_wheel_with_sensor_noise_0_03(tmp_path, lag):
     """Issue 10: never worse than the locked wheel with noise up to 0.03 (README: the robustness
     table; the policy trained without noise was longer than the locked wheel in some stops)."""
@@ -386,12 +386,25 @@ def test_shipped_sensors_policy_beats_the_locked_wheel_under_noise_and_lag(senso
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 10's bar for the sensors policy (mean ≤ 1.07 with noise 0.01 and a 10 ms lag) "
-    "is not met: the shipped policy stops at 1.154 on the grid (README)",
-)
 def test_shipped_sensors_policy_meets_the_issue_bar_under_noise_and_lag(sensors_slice):
+    """Issue 10: mean ≤ 1.07 with noise 0.01 and a 10 ms lag (README: 1.054 on the grid)."""
     _, rows, _ = sensors_slice
     ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy_sensors"]
     assert np.mean(ratios) <= 1.07, ratios
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 10's bar for the sensors policy, per surface no worse than the rule-based ABS "
+    "under the same noise and lag, is not met on dry (README: 1.102 against 1.057 on the grid)",
+)
+def test_shipped_sensors_policy_is_no_worse_than_the_rule_based_abs_per_surface(sensors_slice):
+    _, rows, _ = sensors_slice
+    for surface in ("dry", "wet", "snow", "ice"):
+        means = {
+            name: np.mean([float(r["distance_ratio"]) for r in rows
+                           if r["controller"] == name and r["surface"] == surface])
+            for name in ("policy_sensors", "rule_based")
+        }  # fmt: skip
+        assert means["policy_sensors"] <= means["rule_based"], (surface, means)
