@@ -400,8 +400,8 @@ def _signature_default(key: str, owner: Any = None) -> Any:
 
 def write_entry(path: str | os.PathLike[str], entry: Mapping[str, Any], header: str = "") -> None:
     """Write ``entry`` as a Zoo hyperparameter file (``{env id: entry}``, and the project's
-    own keys, ``agents.training.PROJECT_KEYS``, in the ``qcar-gym`` section), ``header`` as leading comment lines;
-    atomically."""
+    own keys, ``agents.training.PROJECT_KEYS``, in the ``qcar-gym`` section), ``header`` as
+    leading comment lines; atomically."""
     from agents.training import PROJECT_KEYS, PROJECT_SECTION
     from qcar_gym.files import atomic_write_bytes
 
