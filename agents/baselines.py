@@ -740,7 +740,8 @@ class RuleBasedABS(BaseController):
 ORACLE_BANDWIDTH = 200.0
 #: Bounds of ω_p: ω_p h_c ≤ ORACLE_SAMPLING_LIMIT, ω_p τ ≤ ORACLE_ACTUATOR_LIMIT [-], or
 #: ω_p τ ≤ ORACLE_INVERTED_ACTUATOR_LIMIT with the lag inverted (a first-order actuator without
-#: a rate limit), where τ bounds ω_p only while the inverted command saturates.
+#: a rate limit): looser, since there the lag holds the loop back only while the inverted
+#: command saturates.
 ORACLE_SAMPLING_LIMIT = 1.0
 ORACLE_ACTUATOR_LIMIT = 0.5
 ORACLE_INVERTED_ACTUATOR_LIMIT = 4.0
@@ -756,16 +757,17 @@ class OracleSlipController(BaseController):
     Reads λ, λ* and the vehicle speed from the env's read-only ``snapshot()`` at every call, and
     μ_peak from its episode; the observation is not used. Torque command [Nm]:
 
-    T = T_ff + K_p e + I,  e = λ* − λ,  İ = K_p ω_i e  (anti-windup: I is frozen while T is
-    saturated at 0 or T_max in the direction of e, and clamped so that T_ff + I stays in
-    [0, T_max]),
+    T = T_ff + K_p e + I,  e = λ* − λ,  İ = K_p ω_i e  (anti-windup: I is frozen while the
+    command, T or the inverted u below, is saturated at 0 or T_max in the direction of e, and
+    clamped so that T_ff + I stays in [0, T_max]),
 
     with the feedforward T_ff = c_ff μ_peak F_z,static r_ref (μ_peak at the static load and the
     episode's starting surface) and the speed-scheduled gain K_p = ω_p Θ_W max(v, v_floor) /
     r_ref, so that the loop bandwidth ω_p is the same at every speed: the wheel integrates a
     torque error, λ̇ ≈ r_ref ΔT/(Θ_W v). ω_p = :data:`ORACLE_BANDWIDTH`, lowered to
     :data:`ORACLE_SAMPLING_LIMIT` / h_c for long control periods and to
-    :data:`ORACLE_ACTUATOR_LIMIT` / τ with the hydraulic actuator on.
+    :data:`ORACLE_ACTUATOR_LIMIT` / τ with a rate-limited hydraulic actuator (without a rate
+    limit, see below).
 
     A first-order actuator without a rate limit (lag τ > 0, ``actuator_rate_limit`` inf, the
     env's exact exponential step) is inverted: the command u = (T − a T_a)/(1 − a),
@@ -773,8 +775,8 @@ class OracleSlipController(BaseController):
     T_a to T within one control period; it is clipped to [0, T_max], and the integrator is
     frozen while that clip holds it back. The lag then bounds the loop only at ω_p τ ≤
     :data:`ORACLE_INVERTED_ACTUATOR_LIMIT`. Without it, at ω_p τ ≤ 0.5, it stopped from 100 km/h
-    on dry with a 10 ms lag in 1.12 × d_ideal (1.02 on an ideal actuator); with a rate limit it
-    is not inverted.
+    on dry with a 10 ms lag in 1.12 × d_ideal; with the inversion in 1.02, as on an ideal
+    actuator. With a rate limit it is not inverted.
 
     This is the practical upper bound that a learned policy is measured against: on a flat
     road from 100 km/h it stops within 2 % of d_ideal = v0²/(2 μ_peak g) (dry, where the

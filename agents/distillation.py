@@ -197,8 +197,8 @@ def distill(
         env_kwargs: the training env's arguments; each env adds one of ``groups`` (the
             randomised arguments, dealt out in turn).
         speed_estimate: the student sees the speed estimates too (:mod:`agents.estimation`,
-            designed for ``env_kwargs``' noise as in training); the teacher reads the env's
-            own observation.
+            designed for ``env_kwargs``' noise as in training); the oracle teacher reads the
+            simulator's snapshot, whatever the student observes.
         config: rounds, steps and the fit's settings.
         normalizer: the training ``VecNormalize`` (or None): its observation statistics are
             updated with round 0's observations and used for every observation; its reward

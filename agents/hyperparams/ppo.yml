@@ -9,13 +9,15 @@
 #   log action mapping (an action step moves the torque by the same share on ice as on dry);
 # * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
-#   the privileged slip oracle teaches the actor by DAgger first (agents/distillation.py), then
+#   the privileged slip oracle (which inverts the actuator's lag) teaches the actor by DAgger
+#   first (agents/distillation.py), then
 #   PPO fine-tunes it on the env's reward with a small learning rate and the observation
 #   normaliser frozen at the distilled statistics;
 # * robustness: the 128 cars are 8 groups of sensor noise 0 / 0.01 / 0.02 / 0.03 × actuator lag
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
 #   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
-#   longer than a locked wheel in some stops with noise 0.03 (README "What was tried").
+#   longer than a locked wheel in some stops with noise 0.03; with them and a teacher that
+#   did not invert the lag at 1.067 (1.023 now; README "What was tried").
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6

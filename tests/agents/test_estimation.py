@@ -13,7 +13,6 @@ from agents.estimation import (
     SpeedEstimates,
     VecSpeedEstimate,
     wants_estimates,
-    widened_space,
 )
 from qcar_gym.envs import QuarterCarBrakeEnv
 
@@ -96,14 +95,20 @@ def test_vec_wrapper_equals_the_single_env_wrapper_car_by_car():
                 np.testing.assert_array_equal(ends[0], obs)
                 obs, _ = env.reset()
             np.testing.assert_array_equal(batched[t + 1][i], obs)
-    assert venv.observation_space == widened_space(venv.venv.observation_space)
+    space = venv.observation_space
+    assert space.shape == (venv.venv.observation_space.shape[0] + 2,)
+    np.testing.assert_array_equal(space.low[-2:], np.float32([-0.1, 0.0]))
+    np.testing.assert_array_equal(space.high[-2:], np.float32([1.1, 1.0]))
 
 
 def test_the_filter_is_designed_for_the_given_noise_not_the_env_s():
     env = QuarterCarBrakeEnv(**SENSORS, sensor_noise=0.03)
-    assert SpeedEstimateObservation(env, 0.01).estimates.sensor_noise == 0.01
+    scale = env.observation_layout.scale("wheel_speed")
+    observer = SpeedEstimateObservation(env, 0.01).estimates.observers[0]
+    assert observer.speed_variance == pytest.approx((0.01 * scale) ** 2)  # r of the filter
     estimates = SpeedEstimates.for_env_kwargs({**SENSORS, "sensor_noise": 0.02}, 4)
-    assert len(estimates) == 4 and estimates.sensor_noise == 0.02
+    assert len(estimates) == 4
+    assert estimates.observers[3].speed_variance == pytest.approx((0.02 * scale) ** 2)
 
 
 @pytest.mark.parametrize("value", ["yes", 1, 0.0])
