@@ -25,15 +25,19 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
-def _teacher_error(model, normalizer, steps=300) -> float:
-    """RMS difference of the student's and the oracle's actions along the oracle's stops."""
-    env = QuarterCarBrakeEnv(**ENV)
+def _teacher_error(model, normalizer, steps=300, env_kwargs=ENV, estimates=False) -> float:
+    """RMS difference of the student's and the oracle's actions along the oracle's stops; with
+    ``estimates`` the student reads the speed estimates too (the oracle its snapshot)."""
+    env = QuarterCarBrakeEnv(**env_kwargs)
     teacher = OracleSlipController(env)
+    width = env.observation_space.shape[0]
+    if estimates:
+        env = SpeedEstimateObservation(env, env_kwargs["sensor_noise"])
     errors = []
     obs, _ = env.reset(seed=123)
     start = True
     for _ in range(steps):
-        action, _ = teacher.predict(obs, episode_start=start)
+        action, _ = teacher.predict(obs[:width], episode_start=start)
         student = _student_actions(model.policy, normalizer.normalize_obs(obs)[None])[0]
         errors.append(float((student - action)[0] ** 2))
         obs, _, terminated, truncated, _ = env.step(action)
@@ -57,34 +61,16 @@ def test_distillation_brings_the_actor_to_the_oracle():
     assert venv.obs_rms.count > 3000  # the normaliser saw the teacher's round
 
 
-def _sensor_student_error(model, normalizer, env_kwargs, steps=300) -> float:
-    """As :func:`_teacher_error` for a student on the sensors and the speed estimates."""
-    twin = QuarterCarBrakeEnv(**env_kwargs)
-    teacher = OracleSlipController(twin)
-    env = SpeedEstimateObservation(twin, env_kwargs["sensor_noise"])
-    obs, _ = env.reset(seed=123)
-    errors, start = [], True
-    for _ in range(steps):
-        action, _ = teacher.predict(obs[:-2], episode_start=start)
-        student = _student_actions(model.policy, normalizer.normalize_obs(obs)[None])[0]
-        errors.append(float((student - action)[0] ** 2))
-        obs, _, terminated, truncated, _ = env.step(action)
-        start = terminated or truncated
-        if start:
-            obs, _ = env.reset()
-    return float(np.sqrt(np.mean(errors)))
-
-
 def test_distillation_with_speed_estimates_on_the_sensors():
     """``speed_estimate``: the student reads the sensors and the two estimates (the teacher the
     env's own observation), and comes closer to the oracle on them."""
     env = {**ENV, "observation": "sensors", "sensor_noise": 0.01}
     venv = VecNormalize(VecSpeedEstimate(qcar_gym.make_batched_vec_env(2, seed=0, **env), env))
     model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
-    before = _sensor_student_error(model, venv, env)
+    before = _teacher_error(model, venv, env_kwargs=env, estimates=True)
     config = DistillationConfig(rounds=2, steps=3000, envs=4, epochs=20, batch_size=256)
     distill(model, env, config, normalizer=venv, speed_estimate=True, seed=1, progress=False)
-    after = _sensor_student_error(model, venv, env)
+    after = _teacher_error(model, venv, env_kwargs=env, estimates=True)
     assert after < 0.5 * before, (before, after)
 
 
