@@ -16,7 +16,7 @@ so that the policy-gradient training that follows starts from a consistent value
 A hyperparameter file asks for it in its ``qcar-gym`` section (ignored by the RL Zoo)::
 
     qcar-gym:
-      distill: {rounds: 4, steps: 150000}
+      distill: {rounds: 4, steps: 150000, final_learning_rate: 1.0e-5}
 """
 
 from __future__ import annotations
@@ -31,6 +31,9 @@ import numpy as np
 from agents.baselines import OracleSlipController
 from qcar_gym import reporting
 
+#: The weightings of the actor's fit (:attr:`DistillationConfig.weighting`).
+WEIGHTINGS = ("steps", "stops")
+
 
 @dataclass(frozen=True)
 class DistillationConfig:
@@ -42,7 +45,14 @@ class DistillationConfig:
     epochs: int = 4  # passes over the data after each round
     batch_size: int = 2048
     learning_rate: float = 1e-3  # Adam, for the actor and the critic fit
+    #: the learning rate at the end of every fit, reached by a cosine from ``learning_rate``
+    #: over the fit's mini-batches; None keeps ``learning_rate`` throughout
+    final_learning_rate: float | None = None
     gamma: float | None = None  # discount of the critic fit; None: the algorithm's
+    #: how the actor's fit weighs the recorded steps (:data:`WEIGHTINGS`): ``"steps"`` every
+    #: step the same, so a stop weighs by its length (an ice stop 20 × a dry one from the same
+    #: speed); ``"stops"`` a step by 1/t_ideal of its stop (mean 1), so every stop about the same
+    weighting: str = "steps"
 
     @classmethod
     def from_entry(cls, entry: Any) -> DistillationConfig | None:
@@ -65,7 +75,13 @@ class DistillationConfig:
                 if value is not None and not (0.0 < float(value) <= 1.0):
                     raise ValueError(f"distill: gamma = {value!r} must lie in (0, 1]")
                 continue
-            whole = f.name != "learning_rate"
+            if f.name == "final_learning_rate" and value is None:
+                continue
+            if f.name == "weighting":
+                if value not in WEIGHTINGS:
+                    raise ValueError(f"distill: weighting = {value!r}; allowed: {list(WEIGHTINGS)}")
+                continue
+            whole = f.name not in ("learning_rate", "final_learning_rate")
             bad = isinstance(value, bool) or not isinstance(value, (int, float))
             bad = bad or (whole and not isinstance(value, int)) or not value > 0
             if bad:
@@ -108,33 +124,55 @@ def _least_squares(
     y: np.ndarray,
     config: DistillationConfig,
     seed: int,
+    weights: np.ndarray | None = None,
 ) -> float:
     """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
-    squared error."""
+    squared error (each sample's error times ``weights``, when given). With
+    ``config.final_learning_rate`` the rate falls from ``config.learning_rate`` to it along a
+    cosine over the fit's mini-batches."""
     import torch
 
     optimizer = torch.optim.Adam(params, lr=config.learning_rate)
+    schedule = None
+    if config.final_learning_rate is not None:
+        batches_per_epoch = -(-len(x) // config.batch_size)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(
+            optimizer,
+            T_max=max(config.epochs * batches_per_epoch - 1, 1),
+            eta_min=config.final_learning_rate,
+        )
     rng = np.random.default_rng(seed)
     device = params[0].device if params else None
     xs, ys = torch.as_tensor(x, device=device), torch.as_tensor(y, device=device)
+    ws = None if weights is None else torch.as_tensor(weights, device=device)[:, None]
     loss_sum = math.nan
     for _ in range(config.epochs):
         order = torch.as_tensor(rng.permutation(len(x)), device=device)
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]
-            loss = torch.mean((predict(xs[index]) - ys[index]) ** 2)
+            squared = (predict(xs[index]) - ys[index]) ** 2
+            loss = torch.mean(squared if ws is None else ws[index] * squared)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
+            if schedule is not None:
+                schedule.step()
             loss_sum += float(loss.detach())
             batches += 1
         loss_sum /= max(batches, 1)
     return loss_sum
 
 
-def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, seed: int) -> float:
-    """Least squares of the actor's mean action on the teacher's."""
+def _fit(
+    policy: Any,
+    x: np.ndarray,
+    y: np.ndarray,
+    config: DistillationConfig,
+    seed: int,
+    weights: np.ndarray | None = None,
+) -> float:
+    """(Weighted) least squares of the actor's mean action on the teacher's."""
 
     def mean_action(obs: Any) -> Any:
         features = policy.extract_features(obs, policy.pi_features_extractor)
@@ -145,7 +183,7 @@ def _fit(policy: Any, x: np.ndarray, y: np.ndarray, config: DistillationConfig, 
         *policy.mlp_extractor.policy_net.parameters(),
         *policy.action_net.parameters(),
     ]
-    return _least_squares(params, mean_action, x, y, config, seed)
+    return _least_squares(params, mean_action, x, y, config, seed, weights)
 
 
 def _fit_critic(
@@ -215,10 +253,11 @@ def distill(
     from agents.estimation import SpeedEstimateObservation
     from qcar_gym.envs import QuarterCarBrakeEnv
 
-    envs: list[Any] = [
+    bases = [
         QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
     ]
-    teachers = [OracleSlipController(env) for env in envs]
+    teachers = [OracleSlipController(env) for env in bases]
+    envs: list[Any] = list(bases)
     own = envs[0].observation_space.shape[0]  # the width of the env's own observation
     if speed_estimate:
         noise = float(env_kwargs.get("sensor_noise", 0.0))
@@ -233,8 +272,13 @@ def distill(
             return raw.astype(np.float32)
         return normalizer.normalize_obs(raw).astype(np.float32)
 
+    def stop_weight(i: int) -> float:
+        """The weight of env i's current stop: 1/t_ideal [1/s] (``weighting="stops"``)."""
+        return 1.0 / bases[i].snapshot().episode.t_ideal if config.weighting == "stops" else 1.0
+
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
+    ws: list[np.ndarray] = []
     records = []
     total = config.rounds * config.steps
     with reporting.progress(total, "distilling the oracle", disable=not progress) as bar:
@@ -244,12 +288,13 @@ def distill(
                 [env.reset(seed=seed + 7919 * round_ + i)[0] for i, env in enumerate(envs)]
             )
             starts = np.ones(len(envs), dtype=bool)
+            weight = np.array([stop_weight(i) for i in range(len(envs))], dtype=np.float32)
             if normalizer is not None and teacher_drives:
                 normalizer.obs_rms.update(raw)
             stacks = _Stacks(len(envs), width, frames)
             for i in range(len(envs)):
                 stacks.start(i, normalised(raw[i]))
-            round_x, round_y, errors = [], [], []
+            round_x, round_y, round_w, errors = [], [], [], []
             episode_rewards: list[list[float]] = [[] for _ in envs]
             done_rewards: list[list[float]] = []
             done_x: list[np.ndarray] = []
@@ -266,6 +311,7 @@ def distill(
                 )
                 round_x.append(stacks.data.copy())
                 round_y.append(teacher.astype(np.float32))
+                round_w.append(weight.copy())
                 errors.append(np.mean((student - teacher) ** 2))
                 actions = teacher if teacher_drives else student
                 new_raw = np.empty_like(raw)
@@ -280,6 +326,7 @@ def distill(
                         done_x += episode_x[i]
                         episode_rewards[i], episode_x[i] = [], []
                         obs, _ = env.reset()
+                        weight[i] = stop_weight(i)
                         new_raw[i] = obs
                         stacks.start(i, normalised(obs))
                     else:
@@ -294,8 +341,15 @@ def distill(
                 bar.advance(len(envs))
             xs.append(np.concatenate(round_x))
             ys.append(np.concatenate(round_y))
+            ws.append(np.concatenate(round_w))
             policy.set_training_mode(True)
-            loss = _fit(policy, np.concatenate(xs), np.concatenate(ys), config, seed + round_)
+            weights = None
+            if config.weighting != "steps":
+                weights = np.concatenate(ws)
+                weights = (weights / weights.mean()).astype(np.float32)
+            loss = _fit(
+                policy, np.concatenate(xs), np.concatenate(ys), config, seed + round_, weights
+            )
             if not teacher_drives and done_rewards:
                 returns = _discounted(done_rewards, gamma)
                 if normalizer is not None and normalizer.norm_reward:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -10,7 +12,12 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import qcar_gym
 from agents.baselines import OracleSlipController
-from agents.distillation import DistillationConfig, _student_actions, distill
+from agents.distillation import (
+    DistillationConfig,
+    _least_squares,
+    _student_actions,
+    distill,
+)
 from agents.estimation import SpeedEstimateObservation, VecSpeedEstimate
 from qcar_gym.envs import QuarterCarBrakeEnv
 
@@ -81,6 +88,9 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         ({"steps": 1.5}, "steps = 1.5 must be a whole number"),
         ({"learning_rate": -1.0}, "learning_rate = -1.0 must be a number > 0"),
         ({"gamma": 1.5}, r"gamma = 1.5 must lie in \(0, 1\]"),
+        ({"final_learning_rate": 0.0}, "final_learning_rate = 0.0 must be a number > 0"),
+        ({"final_learning_rate": "low"}, "final_learning_rate = 'low' must be a number > 0"),
+        ({"weighting": "time"}, r"weighting = 'time'; allowed: \['steps', 'stops'\]"),
         ({"teacher": "rule_based"}, r"unknown key\(s\) \['teacher'\]"),
         ("yes", "must be a mapping"),
     ],
@@ -95,3 +105,61 @@ def test_absent_or_true_settings():
     assert DistillationConfig.from_entry(False) is None
     assert DistillationConfig.from_entry(True) == DistillationConfig()
     assert DistillationConfig.from_entry({"rounds": 2}).rounds == 2
+
+
+def test_final_learning_rate_anneals_every_fit(monkeypatch):
+    """``final_learning_rate``: each fit's Adam steps start at ``learning_rate`` and fall along
+    a cosine to ``final_learning_rate`` at the last mini-batch; without it the rate stays."""
+    rates: list[float] = []
+    original = torch.optim.Adam.step
+
+    def recording_step(self, *args, **kwargs):
+        rates.append(self.param_groups[0]["lr"])
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording_step)
+    x = np.ones((10, 1), dtype=np.float32)
+    y = 2.0 * x
+    for final in (1e-4, None):
+        rates.clear()
+        weight = torch.nn.Parameter(torch.zeros(1))
+        config = DistillationConfig(
+            epochs=3, batch_size=4, learning_rate=1e-2, final_learning_rate=final
+        )
+        _least_squares([weight], lambda t, w=weight: t * w, x, y, config, seed=0)
+        assert len(rates) == 9  # 3 epochs of 3 mini-batches
+        assert rates[0] == pytest.approx(1e-2)
+        if final is None:
+            assert rates == [pytest.approx(1e-2)] * 9
+        else:
+            assert rates[-1] == pytest.approx(1e-4)
+            assert all(a > b for a, b in itertools.pairwise(rates))
+
+
+def test_weights_decide_what_the_fit_matches():
+    """Weighted least squares: two samples of the same input with targets 1 and 3 are fitted
+    at their mean without weights, at the one that carries all the weight with weights."""
+    x = np.ones((2, 1), dtype=np.float32)
+    y = np.array([[1.0], [3.0]], dtype=np.float32)
+    config = DistillationConfig(epochs=300, batch_size=2, learning_rate=0.05)
+    fitted = {}
+    for name, weights in (("none", None), ("first", np.array([2.0, 0.0], dtype=np.float32))):
+        weight = torch.nn.Parameter(torch.zeros(1))
+        _least_squares([weight], lambda t, w=weight: t * w, x, y, config, 0, weights)
+        fitted[name] = float(weight.detach()[0])
+    assert fitted["none"] == pytest.approx(2.0, abs=0.01)
+    assert fitted["first"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_stop_weighting_distils():
+    """``weighting="stops"`` runs the whole distillation and brings the actor closer to the
+    oracle too."""
+    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
+    before = _teacher_error(model, venv)
+    config = DistillationConfig(
+        rounds=2, steps=3000, envs=4, epochs=20, batch_size=256, weighting="stops"
+    )
+    records = distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
+    assert np.isfinite(records[-1]["loss"])
+    assert _teacher_error(model, venv) < 0.5 * before
