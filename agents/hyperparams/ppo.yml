@@ -10,9 +10,10 @@
 # * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
 #   the privileged slip oracle (which inverts the actuator's lag) teaches the actor by DAgger
-#   first (agents/distillation.py), then
-#   PPO fine-tunes it on the env's reward with a small learning rate and the observation
-#   normaliser frozen at the distilled statistics;
+#   first (agents/distillation.py; each refit's learning rate falls from 1e-3 to 1e-5, and
+#   every stop weighs the same in it, not every step: a dry stop is 20 × shorter than an icy
+#   one), then PPO fine-tunes it on the env's reward with a small learning rate and the
+#   observation normaliser frozen at the distilled statistics;
 # * robustness: the 128 cars are 8 groups of sensor noise 0 / 0.01 / 0.02 / 0.03 × actuator lag
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
 #   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
@@ -45,7 +46,7 @@ QuarterCarBrake-v0:
     action_mapping: log
     actuator_time_constant: 0.002
 qcar-gym:
-  distill: {rounds: 12, steps: 150000}
+  distill: {rounds: 12, steps: 150000, final_learning_rate: 1.0e-5, weighting: stops}
   randomize:
     sensor_noise: [0.0, 0.01, 0.02, 0.03]
     actuator_time_constant: [0.002, 0.01]

@@ -35,7 +35,7 @@ QuarterCarBrake-v0:
     sensor_noise: 0.01
     actuator_time_constant: 0.01
 qcar-gym:
-  distill: {rounds: 12, steps: 150000}
+  distill: {rounds: 12, steps: 150000, final_learning_rate: 1.0e-5, weighting: stops}
   speed_estimate: true
   randomize:
     sensor_noise: [0.0, 0.01, 0.02, 0.03]
