@@ -366,12 +366,20 @@ def test_shipped_policy_beats_the_locked_wheel_with_sensor_noise_0_03(tmp_path, 
 SENSOR_CONDITIONS = ("--sensor-noise", "0.01", "--actuator-time-constant", "0.01")
 
 
+def _surface_means(rows: list, controller: str) -> dict[str, float]:
+    return {
+        surface: float(np.mean([float(r["distance_ratio"]) for r in rows
+                                if r["controller"] == controller and r["surface"] == surface]))
+        for surface in ("dry", "wet", "snow", "ice")
+    }  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def sensors_slice(tmp_path_factory):
-    """The sensors-only policy, the locked wheel and the rule-based ABS with sensor noise 0.01
-    and a 10 ms actuator lag on the slice."""
+    """Both policies, the locked wheel and the rule-based ABS with sensor noise 0.01 and a 10 ms
+    actuator lag on the slice."""
     folder = tmp_path_factory.mktemp("sensors")
-    return _slice(folder, "policy_sensors,locked,rule_based", *SENSOR_CONDITIONS)
+    return _slice(folder, "policy,policy_sensors,locked,rule_based", *SENSOR_CONDITIONS)
 
 
 @pytest.mark.slow
@@ -395,15 +403,22 @@ def test_shipped_sensors_policy_meets_the_issue_bar_under_noise_and_lag(sensors_
 @pytest.mark.xfail(
     strict=True,
     reason="issue 10's bar for the sensors policy, per surface no worse than the rule-based ABS "
-    "under the same noise and lag, is not met on dry and wet (README: 1.102 / 1.035 against "
-    "1.057 / 1.030 on the grid)",
+    "under the same noise and lag, is not met on dry (README: 1.079 against 1.057 on the grid)",
 )
 def test_shipped_sensors_policy_is_no_worse_than_the_rule_based_abs_per_surface(sensors_slice):
     _, rows, _ = sensors_slice
-    for surface in ("dry", "wet", "snow", "ice"):
-        means = {
-            name: np.mean([float(r["distance_ratio"]) for r in rows
-                           if r["controller"] == name and r["surface"] == surface])
-            for name in ("policy_sensors", "rule_based")
-        }  # fmt: skip
-        assert means["policy_sensors"] <= means["rule_based"], (surface, means)
+    policy, abs_ = _surface_means(rows, "policy_sensors"), _surface_means(rows, "rule_based")
+    for surface in policy:
+        assert policy[surface] <= abs_[surface], (surface, policy, abs_)
+
+
+@pytest.mark.slow
+def test_shipped_policy_is_ahead_of_the_rule_based_abs_under_the_same_noise_and_lag(
+    sensors_slice,
+):
+    """The full-observation policy against the rule-based ABS, both with noise 0.01 and a 10 ms
+    lag: no worse on any surface (README: under the same conditions, 91 % of the cells)."""
+    _, rows, _ = sensors_slice
+    policy, abs_ = _surface_means(rows, "policy"), _surface_means(rows, "rule_based")
+    for surface in policy:
+        assert policy[surface] <= abs_[surface], (surface, policy, abs_)
