@@ -50,7 +50,7 @@ class DistillationConfig:
     final_learning_rate: float | None = None
     gamma: float | None = None  # discount of the critic fit; None: the algorithm's
     #: how the actor's fit weighs the recorded steps (:data:`WEIGHTINGS`): ``"steps"`` every
-    #: step the same, so a stop weighs by its length (an ice stop 20 × a dry one from the same
+    #: step the same, so a stop weighs by its length (an ice stop 10 × a dry one from the same
     #: speed); ``"stops"`` a step by 1/t_ideal of its stop (mean 1), so every stop about the same
     weighting: str = "steps"
 
@@ -87,6 +87,12 @@ class DistillationConfig:
             if bad:
                 kind = "a whole number ≥ 1" if whole else "a number > 0"
                 raise ValueError(f"distill: {f.name} = {value!r} must be {kind}")
+        final = config.final_learning_rate
+        if final is not None and final > config.learning_rate:
+            raise ValueError(
+                f"distill: final_learning_rate = {final!r} must not exceed "
+                f"learning_rate = {config.learning_rate!r} (the rate falls to it)"
+            )
         return config
 
 
@@ -129,7 +135,8 @@ def _least_squares(
     """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
     squared error (each sample's error times ``weights``, when given). With
     ``config.final_learning_rate`` the rate falls from ``config.learning_rate`` to it along a
-    cosine over the fit's mini-batches."""
+    cosine over the fit's mini-batches (reaching it at the last one; a fit of a single
+    mini-batch runs at ``config.learning_rate``)."""
     import torch
 
     optimizer = torch.optim.Adam(params, lr=config.learning_rate)
@@ -344,9 +351,9 @@ def distill(
             ws.append(np.concatenate(round_w))
             policy.set_training_mode(True)
             weights = None
-            if config.weighting != "steps":
+            if config.weighting == "stops":
                 weights = np.concatenate(ws)
-                weights = (weights / weights.mean()).astype(np.float32)
+                weights = weights / weights.mean()
             loss = _fit(
                 policy, np.concatenate(xs), np.concatenate(ys), config, seed + round_, weights
             )

@@ -341,10 +341,8 @@ def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
         assert distances["policy"] < distances["locked"], key
     ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy"]
     assert np.mean(ratios) <= 1.04, ratios
-    for surface in ("dry", "wet", "snow", "ice"):
-        own = [float(r["distance_ratio"]) for r in rows
-               if r["controller"] == "policy" and r["surface"] == surface]  # fmt: skip
-        assert np.mean(own) <= (1.05 if surface == "ice" else 1.08), (surface, own)
+    for surface, mean in _surface_means(rows, "policy").items():
+        assert mean <= (1.05 if surface == "ice" else 1.08), (surface, mean)
     assert all(e >= 0.93 for e in r13h["policy"]["epsilon"].values()), r13h["policy"]
     assert r13h["policy"]["mu_jump"]["high_to_low"]["pass"] is True
     assert r13h["policy"]["mu_jump"]["low_to_high"]["pass"] is True
@@ -367,6 +365,7 @@ SENSOR_CONDITIONS = ("--sensor-noise", "0.01", "--actuator-time-constant", "0.01
 
 
 def _surface_means(rows: list, controller: str) -> dict[str, float]:
+    """Mean d/d_ideal of ``controller`` per surface over the slice's rows (episodes.csv)."""
     return {
         surface: float(np.mean([float(r["distance_ratio"]) for r in rows
                                 if r["controller"] == controller and r["surface"] == surface]))
@@ -393,7 +392,7 @@ def test_shipped_sensors_policy_beats_the_locked_wheel_under_noise_and_lag(senso
 
 @pytest.mark.slow
 def test_shipped_sensors_policy_meets_the_issue_bar_under_noise_and_lag(sensors_slice):
-    """Issue 10: mean ≤ 1.07 with noise 0.01 and a 10 ms lag (README: 1.054 on the grid)."""
+    """Issue 10: mean ≤ 1.07 with noise 0.01 and a 10 ms lag (README: 1.041 on the grid)."""
     _, rows, _ = sensors_slice
     ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy_sensors"]
     assert np.mean(ratios) <= 1.07, ratios
@@ -413,7 +412,7 @@ def test_shipped_sensors_policy_is_no_worse_than_the_rule_based_abs_per_surface(
 
 
 @pytest.mark.slow
-def test_shipped_policy_is_ahead_of_the_rule_based_abs_under_the_same_noise_and_lag(
+def test_shipped_policy_is_no_worse_than_the_rule_based_abs_under_the_same_noise_and_lag(
     sensors_slice,
 ):
     """The full-observation policy against the rule-based ABS, both with noise 0.01 and a 10 ms

@@ -10,15 +10,15 @@
 # * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
 #   the privileged slip oracle (which inverts the actuator's lag) teaches the actor by DAgger
-#   first (agents/distillation.py; each refit's learning rate falls from 1e-3 to 1e-5, and
-#   every stop weighs the same in it, not every step: a dry stop is 20 × shorter than an icy
-#   one), then PPO fine-tunes it on the env's reward with a small learning rate and the
-#   observation normaliser frozen at the distilled statistics;
+#   first (agents/distillation.py; each refit of actor and critic lets its learning rate fall
+#   from 1e-3 to 1e-5, and every stop weighs the same in the actor's, not every step: a dry
+#   stop is 10 × shorter than an icy one), then PPO fine-tunes it on the env's reward with a
+#   small learning rate and the observation normaliser frozen at the distilled statistics;
 # * robustness: the 128 cars are 8 groups of sensor noise 0 / 0.01 / 0.02 / 0.03 × actuator lag
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
 #   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
 #   longer than a locked wheel in some stops with noise 0.03; with them and a teacher that
-#   did not invert the lag at 1.067 (1.023 now; README "What was tried").
+#   did not invert the lag at 1.067 (1.019 now; README "What was tried").
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6

@@ -91,6 +91,7 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         ({"final_learning_rate": 0.0}, "final_learning_rate = 0.0 must be a number > 0"),
         ({"final_learning_rate": "low"}, "final_learning_rate = 'low' must be a number > 0"),
         ({"weighting": "time"}, r"weighting = 'time'; allowed: \['steps', 'stops'\]"),
+        ({"final_learning_rate": 0.1}, "final_learning_rate = 0.1 must not exceed learning_rate"),
         ({"teacher": "rule_based"}, r"unknown key\(s\) \['teacher'\]"),
         ("yes", "must be a mapping"),
     ],
@@ -107,7 +108,7 @@ def test_absent_or_true_settings():
     assert DistillationConfig.from_entry({"rounds": 2}).rounds == 2
 
 
-def test_final_learning_rate_anneals_every_fit(monkeypatch):
+def test_final_learning_rate_anneals_a_fit(monkeypatch):
     """``final_learning_rate``: each fit's Adam steps start at ``learning_rate`` and fall along
     a cosine to ``final_learning_rate`` at the last mini-batch; without it the rate stays."""
     rates: list[float] = []
@@ -151,15 +152,32 @@ def test_weights_decide_what_the_fit_matches():
     assert fitted["first"] == pytest.approx(1.0, abs=0.01)
 
 
-def test_stop_weighting_distils():
-    """``weighting="stops"`` runs the whole distillation and brings the actor closer to the
-    oracle too."""
+def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
+    """``weighting="stops"``: every recorded step carries 1/t_ideal of its stop (mean 1 over the
+    data), constant within a stop, so a dry stop's steps weigh about ten times an icy one's."""
+    import agents.distillation as distillation
+
+    captured = []
+    fit = distillation._fit
+
+    def recording_fit(policy, x, y, config, seed, weights=None):
+        captured.append((len(x), weights))
+        return fit(policy, x, y, config, seed, weights)
+
+    monkeypatch.setattr(distillation, "_fit", recording_fit)
     venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
     model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
-    before = _teacher_error(model, venv)
     config = DistillationConfig(
-        rounds=2, steps=3000, envs=4, epochs=20, batch_size=256, weighting="stops"
+        rounds=2, steps=3000, envs=4, epochs=2, batch_size=256, weighting="stops"
     )
-    records = distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
-    assert np.isfinite(records[-1]["loss"])
-    assert _teacher_error(model, venv) < 0.5 * before
+    groups = ({"surface": "dry"}, {"surface": "ice"})  # envs 0, 2 dry; 1, 3 icy
+    distill(model, ENV, config, normalizer=venv, groups=groups, seed=1, progress=False)
+    samples, weights = captured[-1]
+    assert weights is not None and weights.shape == (samples,) == (6000,)
+    assert float(weights.mean()) == pytest.approx(1.0, rel=1e-5)
+    per_env = weights.reshape(-1, 4)  # row: one step of the 4 envs
+    dry, icy = per_env[:, 0::2], per_env[:, 1::2]
+    assert float(dry.mean()) > 5.0 * float(icy.mean())
+    first_dry = per_env[:, 0]
+    changes = int(np.count_nonzero(np.diff(first_dry)))
+    assert 1 <= changes <= len(first_dry) // 20  # new value at each new stop only
