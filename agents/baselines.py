@@ -749,6 +749,11 @@ ORACLE_INVERTED_ACTUATOR_LIMIT = 4.0
 ORACLE_INTEGRAL_CORNER = 40.0
 #: Share of the peak-friction torque μ_peak F_z,static r_ref applied as feedforward [-].
 ORACLE_FEEDFORWARD = 1.0
+#: How :class:`OracleSlipController` sets the torque its P term corrects: ``"integral"`` the
+#: feedforward plus an integrator (PI; its state follows whoever drove the car so far),
+#: ``"hold"`` the torque that holds the present slip, from the wheel's equation of motion
+#: (no state: the command is a function of the present snapshot only).
+ORACLE_REFERENCES = ("integral", "hold")
 
 
 class OracleSlipController(BaseController):
@@ -782,13 +787,29 @@ class OracleSlipController(BaseController):
     road from 100 km/h it stops within 2 % of d_ideal = v0²/(2 μ_peak g) (dry, where the
     strong load swings of the quarter car cost a little) and within 0.3 % on wet, snow, ice.
 
+    With ``reference="hold"`` the integrator is replaced by the hold torque, the brake torque
+    that would keep the slip where it is: from the wheel's equation Θ_W Ω̇ = −r F_x + T_B, at
+    the present tire force, T_hold = T − Θ_W (Ω̇* − Ω̇) with T = |T_B| the torque of the last
+    step, Ω̇ the wheel's and Ω̇* = (1 − λ) a_x / r_ref the wheel acceleration at constant slip
+    (both means over the last control period). T = T_hold + K_p e (T_ff + K_p e at brake
+    onset), through the same lag inversion. Having no state, its command depends only on the
+    present car, not on how it got there, which makes it the teacher whose labels stay
+    consistent when a student drives (:mod:`agents.distillation`; the PI's integrator winds up
+    to full braking over a student's long stop a little below λ*). It also stops shorter where
+    the feedforward is far off: from 30 km/h on dry 1.049 against 1.089 × d_ideal (flat road,
+    4 ms control, 2 ms lag), at μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.6 % shorter.
+
     Args:
         env: the braking env (any observation mode).
+        reference: :data:`ORACLE_REFERENCES`: ``"integral"`` (PI, the default) or ``"hold"``.
     """
 
     stateful = True
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, reference: str = "integral") -> None:
+        if reference not in ORACLE_REFERENCES:
+            raise ValueError(f"reference = {reference!r}; allowed: {list(ORACLE_REFERENCES)}")
+        self.reference = reference
         super().__init__(env)
         params = self._base.base_params
         self.wheel_inertia = float(params.masses.wheel_inertia)  # Θ_W [kg m²]
@@ -820,6 +841,12 @@ class OracleSlipController(BaseController):
         if self.feedforward is None:  # μ_peak F_z,static r_ref of the episode [Nm]
             peak = car.episode.mu_peak * self.static_load * self.wheel_radius
             self.feedforward = ORACLE_FEEDFORWARD * peak
+        if self.reference == "hold" and car.time > 0.0:  # the integral that gives T_hold
+            steady = (1.0 - car.slip) * car.longitudinal_acceleration / self.wheel_radius
+            hold = -car.brake_torque - self.wheel_inertia * (steady - car.wheel_acceleration)
+            self.integral = min(
+                max(hold - self.feedforward, -self.feedforward), self.torque_max - self.feedforward
+            )
         error = car.slip_target - car.slip
         speed = max(car.vehicle_speed, SLIP_SPEED_FLOOR)
         gain = self.bandwidth * self.wheel_inertia * speed / self.wheel_radius

@@ -13,10 +13,18 @@ by cheating" / privileged-teacher scheme of Chen et al. (CoRL 2019) and Lee et a
 Robotics 2020), here with an exact teacher. The critic is then fitted to the student's returns
 so that the policy-gradient training that follows starts from a consistent value function.
 
+The teacher must label a state by that state alone. The PI oracle (``teacher_reference:
+integral``) does not: its integrator integrates the slip error of whoever drives, so in a stop
+the student holds a little below λ* it winds up until its label is full braking, whatever the
+present state. ``teacher_reference: hold`` takes the oracle without that state (the hold torque
+from the wheel's equation in place of the integral, ``OracleSlipController(reference="hold")``);
+with it the fit's loss fell from 0.17 to 0.06 and validation after the distillation from 1.023
+to 1.015 × d_ideal (full observation, seed 0).
+
 A hyperparameter file asks for it in its ``qcar-gym`` section (ignored by the RL Zoo)::
 
     qcar-gym:
-      distill: {rounds: 4, steps: 150000, final_learning_rate: 1.0e-5}
+      distill: {rounds: 4, steps: 150000, final_learning_rate: 1.0e-5, teacher_reference: hold}
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.baselines import OracleSlipController
+from agents.baselines import ORACLE_REFERENCES, OracleSlipController
 from qcar_gym import reporting
 
 #: The weightings of the actor's fit (:attr:`DistillationConfig.weighting`).
@@ -53,6 +61,12 @@ class DistillationConfig:
     #: step the same, so a stop weighs by its length (an ice stop 10 × a dry one from the same
     #: speed); ``"stops"`` a step by 1/t_ideal of its stop (mean 1), so every stop about the same
     weighting: str = "steps"
+    #: the teacher's torque reference (:data:`agents.baselines.ORACLE_REFERENCES`):
+    #: ``"integral"`` the PI oracle as evaluated, whose integrator, in the rounds the student
+    #: drives, integrates the student's slip error (a stop held a little below λ* winds it up to
+    #: labels of full braking); ``"hold"`` the stateless oracle, whose label is a function of
+    #: the present state only
+    teacher_reference: str = "integral"
 
     @classmethod
     def from_entry(cls, entry: Any) -> DistillationConfig | None:
@@ -80,6 +94,11 @@ class DistillationConfig:
             if f.name == "weighting":
                 if value not in WEIGHTINGS:
                     raise ValueError(f"distill: weighting = {value!r}; allowed: {list(WEIGHTINGS)}")
+                continue
+            if f.name == "teacher_reference":
+                if value not in ORACLE_REFERENCES:
+                    allowed = list(ORACLE_REFERENCES)
+                    raise ValueError(f"distill: teacher_reference = {value!r}; allowed: {allowed}")
                 continue
             whole = f.name not in ("learning_rate", "final_learning_rate")
             bad = isinstance(value, bool) or not isinstance(value, (int, float))
@@ -263,7 +282,7 @@ def distill(
     bases = [
         QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
     ]
-    teachers = [OracleSlipController(env) for env in bases]
+    teachers = [OracleSlipController(env, config.teacher_reference) for env in bases]
     envs: list[Any] = list(bases)
     own = envs[0].observation_space.shape[0]  # the width of the env's own observation
     if speed_estimate:

@@ -326,3 +326,57 @@ def test_the_docstring_table_lists_the_tuned_constants():
     assert len(rows) >= 15
     for name, value in rows:
         assert float(value) == getattr(B, name), name
+
+
+@pytest.mark.parametrize("surface", ["snow", "ice"])
+def test_the_hold_oracle_has_no_state_the_pi_oracle_does(surface):
+    """Watching a stop driven by someone else (a steady torque that keeps the slip below λ*),
+    the PI oracle's integrator winds up, so its command depends on the past; the hold oracle's
+    depends on the present state only: one that watched the whole stop and one built at its
+    end command the same."""
+    results = {}
+    for reference in B.ORACLE_REFERENCES:
+        env = make_env(surface, control_period=0.004, action_mapping="log")
+        watcher = OracleSlipController(env, reference=reference)
+        obs, _ = env.reset(seed=0)
+        watcher.predict(obs, episode_start=True)
+        for _ in range(300):  # 1.2 s at a steady 0.1 of T_max: the slip stays below λ*
+            obs, *_ = env.step(np.array([-0.2], dtype=np.float32))
+            watched = watcher.predict(obs)[0]
+        car = env.unwrapped.snapshot()
+        assert 0.0 < car.slip < car.slip_target
+        fresh = OracleSlipController(env, reference=reference)
+        fresh.feedforward = watcher.feedforward  # both know the episode's surface
+        results[reference] = (float(watched[0]), float(fresh.predict(obs)[0][0]))
+    watched, fresh = results["hold"]
+    assert watched == pytest.approx(fresh, abs=1e-6)
+    watched, fresh = results["integral"]
+    assert watched > fresh + 0.1  # the wound-up integrator asks for much more torque
+
+
+@pytest.mark.parametrize(("surface", "bound"), [("dry", 1.06), ("wet", 1.01), ("snow", 1.0)])
+def test_the_hold_oracle_stops_short(surface, bound):
+    """From 30 km/h on a flat road at 4 ms control and a 2 ms lag (where the PI oracle's
+    feedforward is furthest off: dry 1.089 × d_ideal) the hold oracle stops within the bound
+    (dry 1.049, wet 1.004, snow 0.988 measured) and no longer than the PI oracle."""
+    ratios = {}
+    for reference in B.ORACLE_REFERENCES:
+        env = gym.make(
+            qcar_gym.ENV_ID,
+            road="flat",
+            surface=surface,
+            v0=30 / 3.6,
+            control_period=0.004,
+            action_mapping="log",
+            actuator_time_constant=0.002,
+        )
+        result = run_episode(env, OracleSlipController(env, reference=reference), seed=0)
+        assert result["terminated"]
+        ratios[reference] = result["stopping_distance"] / result["d_ideal"]
+    assert ratios["hold"] < bound
+    assert ratios["hold"] <= ratios["integral"] + 1e-3
+
+
+def test_an_unknown_oracle_reference_is_refused():
+    with pytest.raises(ValueError, match=r"reference = 'pid'; allowed: \['integral', 'hold'\]"):
+        OracleSlipController(make_env("dry"), reference="pid")

@@ -91,6 +91,10 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         ({"final_learning_rate": 0.0}, "final_learning_rate = 0.0 must be a number > 0"),
         ({"final_learning_rate": "low"}, "final_learning_rate = 'low' must be a number > 0"),
         ({"weighting": "time"}, r"weighting = 'time'; allowed: \['steps', 'stops'\]"),
+        (
+            {"teacher_reference": "pid"},
+            r"teacher_reference = 'pid'; allowed: \['integral', 'hold'\]",
+        ),
         ({"final_learning_rate": 0.1}, "final_learning_rate = 0.1 must not exceed learning_rate"),
         ({"teacher": "rule_based"}, r"unknown key\(s\) \['teacher'\]"),
         ("yes", "must be a mapping"),
@@ -106,6 +110,8 @@ def test_absent_or_true_settings():
     assert DistillationConfig.from_entry(False) is None
     assert DistillationConfig.from_entry(True) == DistillationConfig()
     assert DistillationConfig.from_entry({"rounds": 2}).rounds == 2
+    assert DistillationConfig().teacher_reference == "integral"
+    assert DistillationConfig.from_entry({"teacher_reference": "hold"}).teacher_reference == "hold"
 
 
 def test_final_learning_rate_anneals_a_fit(monkeypatch):
@@ -181,3 +187,25 @@ def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
     first_dry = per_env[:, 0]
     changes = int(np.count_nonzero(np.diff(first_dry)))
     assert 1 <= changes <= len(first_dry) // 20  # new value at each new stop only
+
+
+@pytest.mark.parametrize("reference", ["integral", "hold"])
+def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
+    """``teacher_reference`` builds every env's oracle with that reference."""
+    import agents.distillation as distillation
+
+    built = []
+
+    class Recording(OracleSlipController):
+        def __init__(self, env, reference="integral"):
+            super().__init__(env, reference)
+            built.append(self.reference)
+
+    monkeypatch.setattr(distillation, "OracleSlipController", Recording)
+    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
+    config = DistillationConfig(
+        rounds=1, steps=400, envs=2, epochs=1, batch_size=128, teacher_reference=reference
+    )
+    distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
+    assert built == [reference, reference]
