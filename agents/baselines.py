@@ -749,11 +749,11 @@ ORACLE_INVERTED_ACTUATOR_LIMIT = 4.0
 ORACLE_INTEGRAL_CORNER = 40.0
 #: Share of the peak-friction torque μ_peak F_z,static r_ref applied as feedforward [-].
 ORACLE_FEEDFORWARD = 1.0
-#: How :class:`OracleSlipController` sets the torque its P term corrects: ``"integral"`` the
-#: feedforward plus an integrator (PI; its state follows whoever drove the car so far),
-#: ``"hold"`` the torque that holds the present slip, from the wheel's equation of motion
-#: (no state: the command is a function of the present snapshot only).
-ORACLE_REFERENCES = ("integral", "hold")
+#: How :class:`OracleSlipController` sets the torque its P term corrects (``torque_reference``):
+#: ``"integral"`` the feedforward plus an integrator (PI; its state follows whoever drove the
+#: car so far), ``"hold"`` the torque that holds the present slip, from the wheel's equation of
+#: motion (no state of its own: the command is a function of the present snapshot).
+ORACLE_TORQUE_REFERENCES = ("integral", "hold")
 
 
 class OracleSlipController(BaseController):
@@ -787,29 +787,35 @@ class OracleSlipController(BaseController):
     road from 100 km/h it stops within 2 % of d_ideal = v0²/(2 μ_peak g) (dry, where the
     strong load swings of the quarter car cost a little) and within 0.3 % on wet, snow, ice.
 
-    With ``reference="hold"`` the integrator is replaced by the hold torque, the brake torque
-    that would keep the slip where it is: from the wheel's equation Θ_W Ω̇ = −r F_x + T_B, at
-    the present tire force, T_hold = T − Θ_W (Ω̇* − Ω̇) with T = |T_B| the torque of the last
-    step, Ω̇ the wheel's and Ω̇* = (1 − λ) a_x / r_ref the wheel acceleration at constant slip
-    (both means over the last control period). T = T_hold + K_p e (T_ff + K_p e at brake
-    onset), through the same lag inversion. Having no state, its command depends only on the
-    present car, not on how it got there, which makes it the teacher whose labels stay
-    consistent when a student drives (:mod:`agents.distillation`; the PI's integrator winds up
-    to full braking over a student's long stop a little below λ*). It also stops shorter where
-    the feedforward is far off: from 30 km/h on dry 1.049 against 1.089 × d_ideal (flat road,
-    4 ms control, 2 ms lag), at μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.6 % shorter.
+    With ``torque_reference="hold"`` the integrator is replaced by the hold torque, the brake
+    torque that would keep the slip where it is: from the wheel's equation Θ_W Ω̇ = q_W + T_B
+    (q_W the tire's torque about the wheel centre), at the present tire force, T_hold = T −
+    Θ_W (Ω̇* − Ω̇), with T = −T_B the brake torque of the last physics step, Ω̇ the wheel's
+    acceleration and Ω̇* = (1 − λ) a_x / r_ref the one at constant slip (a_x the chassis's; both
+    means over the last control period). T = clip(T_hold, 0, T_max) + K_p e (T_ff + K_p e at
+    brake onset), through the same lag inversion. An estimate: T is the last step's torque,
+    not the period's mean, and Ω̇* leaves out the change of the dynamic radius and the
+    knuckle's motion. It keeps no state of its own, so its command depends on the present
+    snapshot (which the last commands shaped), not on an integral of the past, which makes it
+    the teacher whose labels stay consistent when a student drives (:mod:`agents.distillation`;
+    the PI's integrator winds up to full braking over a student's long stop a little below
+    λ*). It also stops shorter where the feedforward is far off: from 30 km/h on dry 1.049
+    against 1.089 × d_ideal (flat road, 4 ms control, 2 ms lag), at μ_n 1.5 1.319 against
+    1.347; from 100 km/h 0-0.6 % shorter.
 
     Args:
         env: the braking env (any observation mode).
-        reference: :data:`ORACLE_REFERENCES`: ``"integral"`` (PI, the default) or ``"hold"``.
+        torque_reference: :data:`ORACLE_TORQUE_REFERENCES`: ``"integral"`` (PI, the default)
+            or ``"hold"``.
     """
 
     stateful = True
 
-    def __init__(self, env: gym.Env, reference: str = "integral") -> None:
-        if reference not in ORACLE_REFERENCES:
-            raise ValueError(f"reference = {reference!r}; allowed: {list(ORACLE_REFERENCES)}")
-        self.reference = reference
+    def __init__(self, env: gym.Env, torque_reference: str = "integral") -> None:
+        if torque_reference not in ORACLE_TORQUE_REFERENCES:
+            allowed = list(ORACLE_TORQUE_REFERENCES)
+            raise ValueError(f"torque_reference = {torque_reference!r}; allowed: {allowed}")
+        self.torque_reference = torque_reference
         super().__init__(env)
         params = self._base.base_params
         self.wheel_inertia = float(params.masses.wheel_inertia)  # Θ_W [kg m²]
@@ -841,11 +847,17 @@ class OracleSlipController(BaseController):
         if self.feedforward is None:  # μ_peak F_z,static r_ref of the episode [Nm]
             peak = car.episode.mu_peak * self.static_load * self.wheel_radius
             self.feedforward = ORACLE_FEEDFORWARD * peak
-        if self.reference == "hold" and car.time > 0.0:  # the integral that gives T_hold
-            steady = (1.0 - car.slip) * car.longitudinal_acceleration / self.wheel_radius
-            hold = -car.brake_torque - self.wheel_inertia * (steady - car.wheel_acceleration)
+        holding = self.torque_reference == "hold" and car.time > 0.0
+        if holding:  # the integral that makes T_ff + I = clip(T_hold, 0, T_max)
+            steady_wheel_acceleration = (
+                (1.0 - car.slip) * car.longitudinal_acceleration / self.wheel_radius
+            )
+            hold_torque = -car.brake_torque - self.wheel_inertia * (
+                steady_wheel_acceleration - car.wheel_acceleration
+            )
             self.integral = min(
-                max(hold - self.feedforward, -self.feedforward), self.torque_max - self.feedforward
+                max(hold_torque - self.feedforward, -self.feedforward),
+                self.torque_max - self.feedforward,
             )
         error = car.slip_target - car.slip
         speed = max(car.vehicle_speed, SLIP_SPEED_FLOOR)
@@ -858,7 +870,7 @@ class OracleSlipController(BaseController):
             command = (wanted - decay * car.brake_torque_limit) / (1.0 - decay)
         saturated_high = command >= self.torque_max and error > 0.0
         saturated_low = command <= 0.0 and error < 0.0
-        if not (saturated_high or saturated_low):
+        if not (holding or saturated_high or saturated_low):
             self.integral += gain * ORACLE_INTEGRAL_CORNER * error * self.control_period
             self.integral = min(
                 max(self.integral, -self.feedforward), self.torque_max - self.feedforward

@@ -17,7 +17,8 @@ The teacher must label a state by that state alone. The PI oracle (``teacher_ref
 integral``) does not: its integrator integrates the slip error of whoever drives, so in a stop
 the student holds a little below λ* it winds up until its label is full braking, whatever the
 present state. ``teacher_reference: hold`` takes the oracle without that state (the hold torque
-from the wheel's equation in place of the integral, ``OracleSlipController(reference="hold")``);
+from the wheel's equation in place of the integral,
+``OracleSlipController(torque_reference="hold")``);
 with it the fit's loss fell from 0.17 to 0.06 and validation after the distillation from 1.023
 to 1.015 × d_ideal (full observation, seed 0).
 
@@ -36,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.baselines import ORACLE_REFERENCES, OracleSlipController
+from agents.baselines import ORACLE_TORQUE_REFERENCES, OracleSlipController
 from qcar_gym import reporting
 
 #: The weightings of the actor's fit (:attr:`DistillationConfig.weighting`).
@@ -61,7 +62,7 @@ class DistillationConfig:
     #: step the same, so a stop weighs by its length (an ice stop 10 × a dry one from the same
     #: speed); ``"stops"`` a step by 1/t_ideal of its stop (mean 1), so every stop about the same
     weighting: str = "steps"
-    #: the teacher's torque reference (:data:`agents.baselines.ORACLE_REFERENCES`):
+    #: the teacher's torque reference (:data:`agents.baselines.ORACLE_TORQUE_REFERENCES`):
     #: ``"integral"`` the PI oracle as evaluated, whose integrator, in the rounds the student
     #: drives, integrates the student's slip error (a stop held a little below λ* winds it up to
     #: labels of full braking); ``"hold"`` the stateless oracle, whose label is a function of
@@ -96,8 +97,8 @@ class DistillationConfig:
                     raise ValueError(f"distill: weighting = {value!r}; allowed: {list(WEIGHTINGS)}")
                 continue
             if f.name == "teacher_reference":
-                if value not in ORACLE_REFERENCES:
-                    allowed = list(ORACLE_REFERENCES)
+                if value not in ORACLE_TORQUE_REFERENCES:
+                    allowed = list(ORACLE_TORQUE_REFERENCES)
                     raise ValueError(f"distill: teacher_reference = {value!r}; allowed: {allowed}")
                 continue
             whole = f.name not in ("learning_rate", "final_learning_rate")

@@ -335,18 +335,17 @@ def test_the_hold_oracle_has_no_state_the_pi_oracle_does(surface):
     depends on the present state only: one that watched the whole stop and one built at its
     end command the same."""
     results = {}
-    for reference in B.ORACLE_REFERENCES:
+    for reference in B.ORACLE_TORQUE_REFERENCES:
         env = make_env(surface, control_period=0.004, action_mapping="log")
-        watcher = OracleSlipController(env, reference=reference)
+        watcher = OracleSlipController(env, torque_reference=reference)
         obs, _ = env.reset(seed=0)
         watcher.predict(obs, episode_start=True)
-        for _ in range(300):  # 1.2 s at a steady 0.1 of T_max: the slip stays below λ*
+        for _ in range(300):  # 1.2 s at a steady 73 Nm (log mapping): the slip stays below λ*
             obs, *_ = env.step(np.array([-0.2], dtype=np.float32))
             watched = watcher.predict(obs)[0]
         car = env.unwrapped.snapshot()
         assert 0.0 < car.slip < car.slip_target
-        fresh = OracleSlipController(env, reference=reference)
-        fresh.feedforward = watcher.feedforward  # both know the episode's surface
+        fresh = OracleSlipController(env, torque_reference=reference)
         results[reference] = (float(watched[0]), float(fresh.predict(obs)[0][0]))
     watched, fresh = results["hold"]
     assert watched == pytest.approx(fresh, abs=1e-6)
@@ -360,7 +359,7 @@ def test_the_hold_oracle_stops_short(surface, bound):
     feedforward is furthest off: dry 1.089 × d_ideal) the hold oracle stops within the bound
     (dry 1.049, wet 1.004, snow 0.988 measured) and no longer than the PI oracle."""
     ratios = {}
-    for reference in B.ORACLE_REFERENCES:
+    for reference in B.ORACLE_TORQUE_REFERENCES:
         env = gym.make(
             qcar_gym.ENV_ID,
             road="flat",
@@ -370,13 +369,27 @@ def test_the_hold_oracle_stops_short(surface, bound):
             action_mapping="log",
             actuator_time_constant=0.002,
         )
-        result = run_episode(env, OracleSlipController(env, reference=reference), seed=0)
+        result = run_episode(env, OracleSlipController(env, torque_reference=reference), seed=0)
         assert result["terminated"]
         ratios[reference] = result["stopping_distance"] / result["d_ideal"]
     assert ratios["hold"] < bound
     assert ratios["hold"] <= ratios["integral"] + 1e-3
 
 
+def test_at_brake_onset_both_oracles_command_the_feedforward():
+    """At t = 0 nothing has acted yet (no torque, no acceleration): the hold oracle starts from
+    the feedforward T_ff + K_p e like the PI, not from a hold torque of 0."""
+    first = {}
+    for reference in B.ORACLE_TORQUE_REFERENCES:
+        env = make_env("wet", control_period=0.004, action_mapping="log")
+        obs, _ = env.reset(seed=0)
+        first[reference] = float(
+            OracleSlipController(env, torque_reference=reference).predict(obs)[0][0]
+        )
+    assert first["hold"] == first["integral"] > -0.5
+
+
 def test_an_unknown_oracle_reference_is_refused():
-    with pytest.raises(ValueError, match=r"reference = 'pid'; allowed: \['integral', 'hold'\]"):
-        OracleSlipController(make_env("dry"), reference="pid")
+    message = r"torque_reference = 'pid'; allowed: \['integral', 'hold'\]"
+    with pytest.raises(ValueError, match=message):
+        OracleSlipController(make_env("dry"), torque_reference="pid")

@@ -197,9 +197,9 @@ def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
     built = []
 
     class Recording(OracleSlipController):
-        def __init__(self, env, reference="integral"):
-            super().__init__(env, reference)
-            built.append(self.reference)
+        def __init__(self, env, torque_reference="integral"):
+            super().__init__(env, torque_reference)
+            built.append(self.torque_reference)
 
     monkeypatch.setattr(distillation, "OracleSlipController", Recording)
     venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
