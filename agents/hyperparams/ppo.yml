@@ -9,7 +9,9 @@
 #   log action mapping (an action step moves the torque by the same share on ice as on dry);
 # * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
-#   the privileged slip oracle (which inverts the actuator's lag) teaches the actor by DAgger
+#   the privileged slip oracle (which inverts the actuator's lag; in its stateless form, the
+#   hold torque in place of the PI's integrator, so that its labels depend on the present state
+#   only, not on how the student drove there) teaches the actor by DAgger
 #   first (agents/distillation.py; each refit of actor and critic lets its learning rate fall
 #   from 1e-3 to 1e-5, and every stop weighs the same in the actor's, not every step: a dry
 #   stop is 10 × shorter than an icy one), then PPO fine-tunes it on the env's reward with a
@@ -18,7 +20,7 @@
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
 #   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
 #   longer than a locked wheel in some stops with noise 0.03; with them and a teacher that
-#   did not invert the lag at 1.067 (1.019 now; README "What was tried").
+#   did not invert the lag at 1.067 (1.018 now; README "What was tried").
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
@@ -46,7 +48,9 @@ QuarterCarBrake-v0:
     action_mapping: log
     actuator_time_constant: 0.002
 qcar-gym:
-  distill: {rounds: 12, steps: 150000, final_learning_rate: 1.0e-5, weighting: stops}
+  distill:
+    {rounds: 12, steps: 150000, final_learning_rate: 1.0e-5, weighting: stops,
+     teacher_reference: hold}
   randomize:
     sensor_noise: [0.0, 0.01, 0.02, 0.03]
     actuator_time_constant: [0.002, 0.01]
