@@ -792,11 +792,12 @@ class OracleSlipController(BaseController):
     (q_W the tire's torque about the wheel centre), at the present tire force, T_hold = T −
     Θ_W (Ω̇* − Ω̇), with T = −T_B the brake torque of the last physics step, Ω̇ the wheel's
     acceleration and Ω̇* = (1 − λ) a_x / r_ref the one at constant slip (a_x the chassis's; both
-    means over the last control period). T = clip(T_hold, 0, T_max) + K_p e (T_ff + K_p e at
-    brake onset), through the same lag inversion. An estimate: T is the last step's torque,
+    means over the last control period). T_cmd = clip(T_hold, 0, T_max) + K_p e (T_ff + K_p e
+    at brake onset), through the same lag inversion. An estimate: T is the last step's torque,
     not the period's mean, and Ω̇* leaves out the change of the dynamic radius and the
-    knuckle's motion. It keeps no state of its own, so its command depends on the present
-    snapshot (which the last commands shaped), not on an integral of the past, which makes it
+    knuckle's motion. Its command is a function of the present snapshot (which the last
+    commands shaped; the instance only caches the episode's T_ff), not of an integral of the
+    past, which makes it
     the teacher whose labels stay consistent when a student drives (:mod:`agents.distillation`;
     the PI's integrator winds up to full braking over a student's long stop a little below
     λ*). It also stops shorter where the feedforward is far off: from 30 km/h on dry 1.049

@@ -7,6 +7,10 @@
 # groups of sensor noise × actuator lag (agents/experiment/randomization.py), the nominal car
 # below (noise 0.01, 10 ms lag) being the validation's. The Zoo ignores that section and would
 # train on the nominal car only, without the estimates.
+# The teacher stays the PI oracle (`teacher_reference` left at `integral`): with the stateless
+# one that ppo.yml uses, whose label is the present torque corrected by the slip error, this
+# student (which cannot resolve that error on snow and ice) stopped at 1.109 after the
+# distillation against 1.041 (README "What was tried").
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
   policy: MlpPolicy

@@ -374,6 +374,8 @@ def test_the_hold_oracle_stops_short(surface, bound):
         ratios[reference] = result["stopping_distance"] / result["d_ideal"]
     assert ratios["hold"] < bound
     assert ratios["hold"] <= ratios["integral"] + 1e-3
+    if surface == "dry":  # where the PI's feedforward is furthest off
+        assert ratios["hold"] < ratios["integral"] - 0.02
 
 
 def test_at_brake_onset_both_oracles_command_the_feedforward():
@@ -381,12 +383,20 @@ def test_at_brake_onset_both_oracles_command_the_feedforward():
     the feedforward T_ff + K_p e like the PI, not from a hold torque of 0."""
     first = {}
     for reference in B.ORACLE_TORQUE_REFERENCES:
-        env = make_env("wet", control_period=0.004, action_mapping="log")
-        obs, _ = env.reset(seed=0)
-        first[reference] = float(
-            OracleSlipController(env, torque_reference=reference).predict(obs)[0][0]
+        env = gym.make(
+            qcar_gym.ENV_ID,
+            road="flat",
+            surface="wet",
+            v0=10 / 3.6,
+            control_period=0.004,
+            action_mapping="log",
         )
-    assert first["hold"] == first["integral"] > -0.5
+        obs, _ = env.reset(seed=0)
+        oracle = OracleSlipController(env, torque_reference=reference)
+        first[reference] = float(oracle.predict(obs)[0][0])
+    # T_ff ≈ 840 Nm on wet (action 0.73); from a hold torque of 0, K_p e alone at 10 km/h would
+    # be about 0.02
+    assert first["hold"] == first["integral"] > 0.5
 
 
 def test_an_unknown_oracle_reference_is_refused():

@@ -209,3 +209,17 @@ def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
     )
     distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
     assert built == [reference, reference]
+
+
+def test_the_shipped_files_choose_their_teachers():
+    """ppo.yml distils the stateless oracle, ppo_sensors.yml the PI (README: why)."""
+    import yaml
+
+    from agents.training import HYPERPARAMS_DIR
+
+    def teacher(name: str) -> str:
+        entry = yaml.safe_load((HYPERPARAMS_DIR / name).read_text())["qcar-gym"]["distill"]
+        return DistillationConfig.from_entry(entry).teacher_reference
+
+    assert teacher("ppo.yml") == "hold"
+    assert teacher("ppo_sensors.yml") == "integral"
