@@ -336,8 +336,8 @@ def _slice(tmp_path, controllers: str, *conditions: str) -> tuple[dict, list, di
 @pytest.mark.slow
 def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
     """The full-observation policy (README: the full grid and the bars of issue 10): against
-    the rule-based ABS no worse on any surface and shorter in ≥ 85 % of the cells (README: 88 %
-    of the grid's, 15 of these 16)."""
+    the rule-based ABS no worse on any surface and shorter in ≥ 85 % of the cells (README: 91 %
+    of the grid's, 14 of these 16)."""
     cells, rows, r13h = _slice(tmp_path, "policy,locked,rule_based")
     for key, distances in cells.items():
         assert distances["policy"] < distances["locked"], key
@@ -422,7 +422,7 @@ def test_shipped_policy_is_no_worse_than_the_rule_based_abs_under_the_same_noise
     sensors_slice,
 ):
     """The full-observation policy against the rule-based ABS, both with noise 0.01 and a 10 ms
-    lag: no worse on any surface (README: under the same conditions, 94 % of the cells)."""
+    lag: no worse on any surface (README: under the same conditions, every cell)."""
     _, rows, _ = sensors_slice
     policy, abs_ = _surface_means(rows, "policy"), _surface_means(rows, "rule_based")
     for surface in policy:
