@@ -7,9 +7,9 @@
 # * the env: 4 ms control (at 10 ms even the slip oracle loses 6 % on dry asphalt), every μ_n
 #   the env accepts drawn log-uniformly (`random_wide`: a third of the stops ice-like), and the
 #   log action mapping (an action step moves the torque by the same share on ice as on dry),
-#   v0 20-130 km/h (the env's default starts at 40; from 20 the grid mean is 1.016 instead of
-#   1.018 and the worst stop beyond the grid, 30 km/h at μ_n 1.5, 1.057 × the locked wheel's
-#   instead of 1.078);
+#   v0 20-130 km/h (the env's default starts at 40; from 20 the grid mean over three seeds is
+#   1.015 instead of 1.016, and seed 0's worst stop beyond the grid, 30 km/h at μ_n 1.5,
+#   1.057 × the locked wheel's instead of 1.078);
 # * the `qcar-gym` section below (ignored by the Zoo, which trains plain PPO from this file,
 #   from scratch, at this small learning rate and exploration: far from the shipped policy):
 #   the privileged slip oracle (which inverts the actuator's lag; in its stateless form, the
@@ -23,7 +23,7 @@
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
 #   noise. Trained without them the policy stopped at 1.23 × d_ideal with a 10 ms lag and
 #   longer than a locked wheel in some stops with noise 0.03; with them and a teacher that
-#   did not invert the lag at 1.067 (1.016 now; README "What was tried").
+#   did not invert the lag at 1.067 (1.016 with a 10 ms lag now; README "What was tried").
 # Tuned on this 2-core machine so that `python train.py` finishes within 15 minutes.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
