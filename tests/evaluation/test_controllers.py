@@ -65,6 +65,7 @@ def test_the_shipped_policy_is_labelled_by_its_algorithm():
     (spec,) = default_controllers(["policy"])
     assert spec.name == "policy" and spec.label == "PPO policy"
     assert dict(spec.env_kwargs) == {
+        "v0": [20 / 3.6, 130 / 3.6],  # trained from 20 km/h (ppo.yml)
         "control_period": 0.004,
         "surface": "random_wide",
         "action_mapping": "log",
