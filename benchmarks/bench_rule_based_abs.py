@@ -1,5 +1,7 @@
 """Robustness study of the rule-based ABS: ``python benchmarks/bench_rule_based_abs.py``;
-``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead.
+``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead,
+``oracle`` / ``oracle_hold`` the privileged slip oracle (PI / hold torque) at the policies' 4 ms
+control.
 
 Every cell of a grid of surfaces μ_n, initial speeds, roads, sensor-noise levels and actuator
 lags (plus μ-jump stops) is braked twice from the same reset (same seed: same road and noise
@@ -33,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from agents import LockedWheel, RuleBasedABS
+from agents import LockedWheel, OracleSlipController, RuleBasedABS
 from agents.baselines import LOW_SPEED_REASON
 from qcar_gym.envs import QuarterCarBrakeEnv
 from qcar_gym.files import write_json
@@ -127,12 +129,19 @@ def make_env(cell: Cell, speed_scale_kmh: float, noise: float) -> QuarterCarBrak
     )
 
 
+#: ``--controller`` names of the slip oracle and their ``torque_reference``.
+ORACLE_REFERENCES = {"oracle": "integral", "oracle_hold": "hold"}
+#: The oracle's env arguments: the shipped policies' control period and action mapping.
+ORACLE_ENV = {"control_period": 0.004, "action_mapping": "log"}
+
+
 def make_controller(name: str, model: str | None) -> Callable[[Cell, float], tuple[Any, Any]]:
     """``make(cell, speed_scale_kmh) -> (env, controller)`` for ``--controller``: the rule-based
     ABS on the sensors, or a trained policy (``policy``: the shipped full-observation one,
     ``policy_sensors``: the sensors one, or ``--model``) on its own env arguments with the
     cell's noise, lag and the v0 range up to the speed scale (the policy reads its channels
-    rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale)."""
+    rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale), or the
+    slip oracle (``oracle``, ``oracle_hold``) at :data:`ORACLE_ENV`."""
     if name == "rule_based":
 
         def rule(cell: Cell, scale: float) -> tuple[Any, Any]:
@@ -140,6 +149,19 @@ def make_controller(name: str, model: str | None) -> Callable[[Cell, float], tup
             return env, RuleBasedABS(env)
 
         return rule
+    if name in ORACLE_REFERENCES:
+
+        def oracle(cell: Cell, scale: float) -> tuple[Any, Any]:
+            env = QuarterCarBrakeEnv(
+                **ORACLE_ENV,
+                v0=(cell.speed_kmh / 3.6, scale / 3.6),
+                sensor_noise=cell.noise,
+                actuator_time_constant=cell.lag,
+                max_episode_time=MAX_EPISODE_TIME,
+            )
+            return env, OracleSlipController(env, torque_reference=ORACLE_REFERENCES[name])
+
+        return oracle
     from agents.policy import load_policy
 
     policy = load_policy(model or ("sensors" if name == "policy_sensors" else None))
@@ -163,6 +185,8 @@ CONTROLLERS = {
     "rule_based": "Rule-based ABS",
     "policy": "Policy",
     "policy_sensors": "Sensors policy",
+    "oracle": "Slip oracle (PI)",
+    "oracle_hold": "Slip oracle (hold torque)",
 }
 
 
