@@ -797,12 +797,11 @@ class OracleSlipController(BaseController):
     not the period's mean, and Ω̇* leaves out the change of the dynamic radius and the
     knuckle's motion. Its command is a function of the present snapshot (which the last
     commands shaped; the instance only caches the episode's T_ff), not of an integral of the
-    past, which makes it
-    the teacher whose labels stay consistent when a student drives (:mod:`agents.distillation`;
-    the PI's integrator winds up to full braking over a student's long stop a little below
-    λ*). It also stops shorter where the feedforward is far off: from 30 km/h on dry 1.049
-    against 1.089 × d_ideal (flat road, 4 ms control, 2 ms lag), at μ_n 1.5 1.319 against
-    1.347; from 100 km/h 0-0.6 % shorter.
+    past, which makes it the teacher whose labels stay consistent when a student drives
+    (:mod:`agents.distillation`; the PI's integrator winds up to full braking over a student's
+    long stop a little below λ*). It also stops shorter where the feedforward is far off:
+    from 30 km/h on dry 1.049 against 1.089 × d_ideal (flat road, 4 ms control, 2 ms lag), at
+    μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.6 % shorter.
 
     Args:
         env: the braking env (any observation mode).

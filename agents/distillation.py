@@ -17,13 +17,12 @@ The teacher must label a state by that state alone. The PI oracle (``teacher_ref
 integral``) does not: its integrator integrates the slip error of whoever drives, so in a stop
 the student holds a little below λ* it winds up until its label is full braking, whatever the
 present state. ``teacher_reference: hold`` takes the oracle without that state (the hold torque
-from the wheel's equation in place of the integral,
-``OracleSlipController(torque_reference="hold")``);
-with it the fit's loss fell from 0.17 to 0.06 and validation after the distillation from 1.023
-to 1.015 × d_ideal (full observation, seed 0). Its label is the present torque corrected by
-K_p (λ* − λ), though, which a student must see λ − λ* to follow: the sensors student, which
-cannot, learnt to keep whatever torque it had on snow and ice (1.109 against 1.041 with the PI
-teacher), so ``ppo_sensors.yml`` keeps ``integral``.
+from the wheel's equation in place of the integral, ``torque_reference="hold"`` of
+:class:`agents.OracleSlipController`); with it the fit's loss fell from 0.17 to 0.06 and
+validation after the distillation from 1.023 to 1.015 × d_ideal (full observation, seed 0). Its
+label is the present torque corrected by K_p (λ* − λ), though, which a student must see λ − λ*
+to follow: the sensors student, which cannot, learnt to keep whatever torque it had on snow and
+ice (1.109 against 1.041 with the PI teacher), so ``ppo_sensors.yml`` keeps ``integral``.
 
 A hyperparameter file asks for it in its ``qcar-gym`` section (ignored by the RL Zoo)::
 
