@@ -801,7 +801,8 @@ class OracleSlipController(BaseController):
     (:mod:`agents.distillation`; the PI's integrator winds up to full braking over a student's
     long stop a little below λ*). It also stops shorter where the feedforward is far off:
     from 30 km/h on dry 1.049 against 1.089 × d_ideal (flat road, 4 ms control, 2 ms lag), at
-    μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.6 % shorter.
+    μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.5 % shorter
+    (``benchmarks/bench_oracle_references.py``).
 
     Args:
         env: the braking env (any observation mode).
