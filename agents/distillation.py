@@ -22,7 +22,14 @@ from the wheel's equation in place of the integral, ``torque_reference="hold"`` 
 validation after the distillation from 1.023 to 1.015 × d_ideal (full observation, seed 0). Its
 label is the present torque corrected by K_p (λ* − λ), though, which a student must see λ − λ*
 to follow: the sensors student, which cannot, learnt to keep whatever torque it had on snow and
-ice (1.109 against 1.041 with the PI teacher), so ``ppo_sensors.yml`` keeps ``integral``.
+ice (1.109 against 1.041 with the PI teacher). Where λ* is large it can: on dry the hold labels
+taught it to 1.055 against 1.071. ``teacher_hold_above: μ`` gives a stop whose friction peak
+μ_peak is at least μ the hold oracle's labels and every other stop the PI's (both oracles watch
+every stop, each keeping its own state); ``ppo_sensors.yml`` takes the hold oracle from
+μ_peak 0.45 (dry and wet) and the PI below (snow and ice).
+
+With ``randomize`` groups (:mod:`agents.experiment.randomization`) the envs are dealt out to
+the groups in turn, so ``envs`` must be a multiple of the number of groups.
 
 A hyperparameter file asks for it in its ``qcar-gym`` section (ignored by the RL Zoo)::
 
@@ -70,6 +77,21 @@ class DistillationConfig:
     #: labels of full braking); ``"hold"`` the stateless oracle, whose label is a function of
     #: the present state only
     teacher_reference: str = "integral"
+    #: the friction peak μ_peak from which a stop is labelled by the ``"hold"`` oracle instead
+    #: (with ``teacher_reference`` ``"integral"``); None: every stop by ``teacher_reference``.
+    #: A student that reads the slip from noisy sensors follows the hold labels (the present
+    #: torque corrected by the slip error) where λ* is large, but not on snow and ice
+    teacher_hold_above: float | None = None
+
+    def check_groups(self, groups: int) -> None:
+        """``ValueError`` unless the ``envs`` divide evenly into ``groups`` groups of randomised
+        env arguments, so that every group drives an equal share of the recorded steps."""
+        if self.envs % groups:
+            raise ValueError(
+                f"distill: envs = {self.envs} do not divide into the {groups} groups of "
+                f"randomize, so some groups would record fewer stops or none: use a multiple "
+                f"of {groups}"
+            )
 
     @classmethod
     def from_entry(cls, entry: Any) -> DistillationConfig | None:
@@ -92,7 +114,7 @@ class DistillationConfig:
                 if value is not None and not (0.0 < float(value) <= 1.0):
                     raise ValueError(f"distill: gamma = {value!r} must lie in (0, 1]")
                 continue
-            if f.name == "final_learning_rate" and value is None:
+            if f.name in ("final_learning_rate", "teacher_hold_above") and value is None:
                 continue
             if f.name == "weighting":
                 if value not in WEIGHTINGS:
@@ -103,12 +125,18 @@ class DistillationConfig:
                     allowed = list(ORACLE_TORQUE_REFERENCES)
                     raise ValueError(f"distill: teacher_reference = {value!r}; allowed: {allowed}")
                 continue
-            whole = f.name not in ("learning_rate", "final_learning_rate")
+            whole = f.name not in ("learning_rate", "final_learning_rate", "teacher_hold_above")
             bad = isinstance(value, bool) or not isinstance(value, (int, float))
             bad = bad or (whole and not isinstance(value, int)) or not value > 0
             if bad:
                 kind = "a whole number ≥ 1" if whole else "a number > 0"
                 raise ValueError(f"distill: {f.name} = {value!r} must be {kind}")
+        if config.teacher_hold_above is not None and config.teacher_reference != "integral":
+            raise ValueError(
+                f"distill: teacher_hold_above = {config.teacher_hold_above!r} chooses the hold "
+                f"oracle for some stops, so it needs teacher_reference = 'integral', not "
+                f"{config.teacher_reference!r}"
+            )
         final = config.final_learning_rate
         if final is not None and final > config.learning_rate:
             raise ValueError(
@@ -282,10 +310,13 @@ def distill(
     from agents.estimation import SpeedEstimateObservation
     from qcar_gym.envs import QuarterCarBrakeEnv
 
+    config.check_groups(len(groups))
     bases = [
         QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
     ]
     teachers = [OracleSlipController(env, config.teacher_reference) for env in bases]
+    hold_above = config.teacher_hold_above
+    holders = [OracleSlipController(env, "hold") for env in bases if hold_above is not None]
     envs: list[Any] = list(bases)
     own = envs[0].observation_space.shape[0]  # the width of the env's own observation
     if speed_estimate:
@@ -338,6 +369,11 @@ def distill(
                         for i, t in enumerate(teachers)
                     ]
                 )
+                if hold_above is not None:  # both step, so that each keeps its own state
+                    for i, holder in enumerate(holders):
+                        label = holder.predict(raw[i, :own], episode_start=starts[i])[0]
+                        if bases[i].snapshot().episode.mu_peak >= hold_above:
+                            teacher[i] = label
                 round_x.append(stacks.data.copy())
                 round_y.append(teacher.astype(np.float32))
                 round_w.append(weight.copy())

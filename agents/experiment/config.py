@@ -105,12 +105,14 @@ class RunConfig:
                 f"--timesteps {total} is the total of the run, and {str(point.model)!r} has "
                 f"{point.num_timesteps} steps already: give a larger total to train on"
             )
-        DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
+        distillation = DistillationConfig.from_entry(entry.get("distill"))  # ValueError first
         wants_estimates(entry)
         randomization = Randomization.from_entry(entry.get("randomize"))
         if randomization is not None:
             randomization.group_size(n_envs)  # ValueError before any file
             randomization.check_env_kwargs(env_kwargs)
+            if distillation is not None:
+                distillation.check_groups(len(randomization.groups()))
         model_kwargs, notes = _fit_batch_size(algo, model_arguments(algo, entry), n_envs)
         config = cls(
             algo=algo,

@@ -1,4 +1,4 @@
-"""Domain randomisation of the training env: groups of cars with other sensor noise and lag.
+"""Domain randomisation of the training env: groups of cars with other sensor noise, lag, road.
 
 The compiled batched env gives all its cars one configuration, so a randomised training env is
 a :class:`GroupedVecEnv`: one batched env per combination of the randomised values, each with
@@ -11,6 +11,7 @@ values; every combination is one group), e.g.::
       actuator_time_constant: [0.005, 0.01, 0.02, 0.03]
 
 gives 16 groups of ``n_envs / 16`` cars. Car i is seeded ``seed + i`` as in the plain batched env.
+``road`` takes road names (``qcar_gym.envs.episode.ENV_ROADS``), e.g. ``road: [iso_a, iso_b]``.
 """
 
 from __future__ import annotations
@@ -23,16 +24,20 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from qcar_gym.envs.episode import ENV_ROADS
+
 #: The env arguments a ``randomize`` entry may vary: what a real car's sensors and brake
-#: hydraulics vary in (the observation keeps its shape across their values).
-RANDOMIZABLE = ("sensor_noise", "actuator_time_constant")
+#: hydraulics vary in, and the road class (the observation keeps its shape across their values).
+RANDOMIZABLE = ("sensor_noise", "actuator_time_constant", "road")
+#: Of those, the ones whose values are names, not numbers.
+NAMED = ("road",)
 
 
 @dataclass(frozen=True)
 class Randomization:
     """The randomised env arguments and their values (each a non-empty tuple)."""
 
-    values: dict[str, tuple[float, ...]]
+    values: dict[str, tuple[float | str, ...]]
 
     @classmethod
     def from_entry(cls, entry: Any) -> Randomization | None:
@@ -42,7 +47,7 @@ class Randomization:
             return None
         if not isinstance(entry, Mapping) or not entry:
             raise ValueError(f"randomize = {entry!r} must be a mapping of env argument to values")
-        values: dict[str, tuple[float, ...]] = {}
+        values: dict[str, tuple[float | str, ...]] = {}
         for key, options in entry.items():
             if key not in RANDOMIZABLE:
                 raise ValueError(
@@ -50,8 +55,18 @@ class Randomization:
                 )
             if not isinstance(options, Sequence) or isinstance(options, str) or not options:
                 raise ValueError(f"randomize: {key} = {options!r} must be a non-empty list")
+            if key in NAMED:
+                bad = [v for v in options if v not in ENV_ROADS]
+                if bad:
+                    raise ValueError(
+                        f"randomize: road = {list(options)} has {bad}; allowed: {list(ENV_ROADS)}"
+                    )
+                values[key] = tuple(str(v) for v in options)
+                continue
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in options):
+                raise ValueError(f"randomize: {key} = {list(options)} must be a list of numbers")
             values[key] = tuple(float(v) for v in options)
-        lags = values.get("actuator_time_constant", ())
+        lags = [float(t) for t in values.get("actuator_time_constant", ())]
         if lags and (0.0 in lags) and any(t > 0.0 for t in lags):
             raise ValueError(
                 f"randomize: actuator_time_constant = {list(lags)} mixes 0 (no actuator) with "
@@ -60,7 +75,7 @@ class Randomization:
             )
         return cls(values)
 
-    def groups(self) -> list[dict[str, float]]:
+    def groups(self) -> list[dict[str, float | str]]:
         """Every combination of the values, in order (the last key varies fastest)."""
         keys = list(self.values)
         return [
@@ -68,7 +83,7 @@ class Randomization:
             for combo in itertools.product(*self.values.values())
         ]
 
-    def as_dict(self) -> dict[str, list[float]]:
+    def as_dict(self) -> dict[str, list[float | str]]:
         return {k: list(v) for k, v in self.values.items()}
 
     def check_env_kwargs(self, env_kwargs: Mapping[str, Any]) -> None:

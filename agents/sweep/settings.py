@@ -20,6 +20,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from agents.distillation import DistillationConfig
 from agents.experiment.randomization import Randomization
 from agents.sweep.space import SearchSpace, space_path
 from agents.training import ALGORITHMS, hyperparams_path, load_hyperparams, package_versions
@@ -186,6 +187,9 @@ class SweepSettings:
         if randomization is not None:  # every trial would fail: say it before any starts
             randomization.group_size(cars)
             randomization.check_env_kwargs(entry.get("env_kwargs") or {})
+            distillation = DistillationConfig.from_entry(entry.get("distill"))
+            if distillation is not None:
+                distillation.check_groups(len(randomization.groups()))
         every = (
             int(eval_freq) if eval_freq is not None else max(int(total) // DEFAULT_VALIDATIONS, 1)
         )

@@ -97,6 +97,12 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         ),
         ({"final_learning_rate": 0.1}, "final_learning_rate = 0.1 must not exceed learning_rate"),
         ({"teacher": "rule_based"}, r"unknown key\(s\) \['teacher'\]"),
+        ({"teacher_hold_above": 0.0}, "teacher_hold_above = 0.0 must be a number > 0"),
+        ({"teacher_hold_above": "dry"}, "teacher_hold_above = 'dry' must be a number > 0"),
+        (
+            {"teacher_hold_above": 0.5, "teacher_reference": "hold"},
+            "needs teacher_reference = 'integral', not 'hold'",
+        ),
         ("yes", "must be a mapping"),
     ],
 )
@@ -211,15 +217,73 @@ def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
     assert built == [reference, reference]
 
 
+def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkeypatch):
+    """``teacher_hold_above``: stops with μ_peak at or above it carry the hold oracle's labels,
+    the others the PI's; both oracles watch every stop (each keeps its own state)."""
+    import agents.distillation as distillation
+
+    labels = {"integral": -0.5, "hold": 0.5}
+    calls = {"integral": 0, "hold": 0}
+
+    class Constant(OracleSlipController):
+        def _act(self, obs):
+            calls[self.torque_reference] += 1
+            return np.array([labels[self.torque_reference]], dtype=np.float32)
+
+    captured = []
+
+    def recording_fit(policy, x, y, config, seed, weights=None):
+        captured.append(y)
+        return 0.0
+
+    monkeypatch.setattr(distillation, "OracleSlipController", Constant)
+    monkeypatch.setattr(distillation, "_fit", recording_fit)
+    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
+    config = DistillationConfig(
+        rounds=1, steps=800, envs=4, epochs=1, batch_size=128, teacher_hold_above=0.45
+    )
+    groups = ({"surface": "dry"}, {"surface": "ice"}, {"surface": "wet"}, {"surface": "snow"})
+    distill(model, ENV, config, normalizer=venv, groups=groups, seed=1, progress=False)
+    per_env = captured[-1].reshape(-1, 4)  # row: one step of the 4 envs
+    np.testing.assert_array_equal(per_env[:, [0, 2]], 0.5)  # dry, wet: μ_peak ≥ 0.45
+    np.testing.assert_array_equal(per_env[:, [1, 3]], -0.5)  # ice, snow
+    assert calls == {"integral": 800, "hold": 800}
+
+
 def test_the_shipped_files_choose_their_teachers():
-    """ppo.yml distils the stateless oracle, ppo_sensors.yml the PI (README: why)."""
+    """ppo.yml distils the stateless oracle, ppo_sensors.yml that one on dry and wet and the PI
+    on snow and ice (README: why)."""
     import yaml
 
     from agents.training import HYPERPARAMS_DIR
 
-    def teacher(name: str) -> str:
+    def teacher(name: str) -> tuple[str, float | None]:
         entry = yaml.safe_load((HYPERPARAMS_DIR / name).read_text())["qcar-gym"]["distill"]
-        return DistillationConfig.from_entry(entry).teacher_reference
+        config = DistillationConfig.from_entry(entry)
+        return config.teacher_reference, config.teacher_hold_above
 
-    assert teacher("ppo.yml") == "hold"
-    assert teacher("ppo_sensors.yml") == "integral"
+    assert teacher("ppo.yml") == ("hold", None)
+    assert teacher("ppo_sensors.yml") == ("integral", 0.45)
+
+
+def test_the_envs_must_divide_into_the_randomized_groups(tmp_path):
+    """With fewer distillation envs than groups (or a share that does not divide), some groups
+    would record no stops: refused by distill() and by a run's config before any file."""
+    import yaml
+
+    from agents.experiment.config import RunConfig
+
+    DistillationConfig(envs=32).check_groups(32)
+    DistillationConfig(envs=32).check_groups(16)
+    with pytest.raises(ValueError, match="envs = 16 do not divide into the 32 groups"):
+        DistillationConfig(envs=16).check_groups(32)
+    with pytest.raises(ValueError, match="use a multiple of 3"):
+        distill(None, {}, DistillationConfig(envs=4), groups=({}, {}, {}))
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": {"control_period": 0.01}}
+    extras = {"distill": {"envs": 2}, "randomize": {"road": ["flat", "iso_a", "iso_b", "iso_b"]}}
+    path = tmp_path / "groups.yml"
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    with pytest.raises(ValueError, match="envs = 2 do not divide into the 4 groups"):
+        RunConfig.from_options(algo="ppo", hyperparams=path, out=tmp_path / "run")
+    assert not (tmp_path / "run").exists()

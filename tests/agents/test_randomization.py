@@ -1,4 +1,4 @@
-"""agents.experiment.randomization: groups of cars with other sensor noise and actuator lag."""
+"""agents.experiment.randomization: groups of cars with other sensor noise, actuator lag, road."""
 
 from __future__ import annotations
 
@@ -26,7 +26,11 @@ def test_every_combination_is_a_group():
 @pytest.mark.parametrize(
     ("entry", "message"),
     [
-        ({"road": ["flat"]}, "cannot be randomised"),
+        ({"mu": [0.3]}, "cannot be randomised"),
+        ({"road": ["flat", "gravel"]}, r"has \['gravel'\]; allowed: \['flat', 'iso_a', 'iso_b'\]"),
+        ({"road": "iso_b"}, "non-empty list"),
+        ({"sensor_noise": ["0.01"]}, "list of numbers"),
+        ({"actuator_time_constant": [True]}, "list of numbers"),
         ({"sensor_noise": []}, "non-empty list"),
         ({"sensor_noise": 0.01}, "non-empty list"),
         ({"actuator_time_constant": [0.0, 0.01]}, "mixes 0"),
@@ -57,6 +61,31 @@ def test_each_group_steps_like_its_own_batched_env():
         np.testing.assert_array_equal(d[2:4], d2)
     assert grouped.get_attr("sensor_noise") == [0.0] * 4 + [0.03] * 4
     assert grouped.get_attr("actuator_time_constant", [0, 3]) == [0.005, 0.02]
+    grouped.close()
+
+
+def test_road_groups_drive_their_own_roads():
+    """Road names make groups too: each group's cars are a batched env on its own road."""
+    roads = Randomization.from_entry({"road": ["flat", "iso_b"], "sensor_noise": [0.01]})
+    assert roads.groups() == [
+        {"road": "flat", "sensor_noise": 0.01},
+        {"road": "iso_b", "sensor_noise": 0.01},
+    ]
+    assert roads.as_dict() == {"road": ["flat", "iso_b"], "sensor_noise": [0.01]}
+    grouped = randomized_batched_env(4, 3, BASE, roads)
+    alone = [
+        qcar_gym.make_batched_vec_env(2, seed=3 + 2 * g, **BASE, road=road, sensor_noise=0.01)
+        for g, road in enumerate(("flat", "iso_b"))
+    ]
+    np.testing.assert_array_equal(grouped.reset(), np.concatenate([e.reset() for e in alone]))
+    actions = np.ones((4, 1), dtype=np.float32)
+    for _ in range(40):
+        grouped.step_async(actions)
+        for env in alone:
+            env.step_async(actions[:2])
+        obs = grouped.step_wait()[0]
+        np.testing.assert_array_equal(obs, np.concatenate([e.step_wait()[0] for e in alone]))
+    assert grouped.get_attr("road") == ["flat", "flat", "iso_b", "iso_b"]
     grouped.close()
 
 
@@ -114,4 +143,18 @@ def test_a_sweep_checks_the_groups_against_its_base_env(tmp_path):
         SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
     path = _lag_groups_yaml(tmp_path / "bad.yml", no_such_argument=1)
     with pytest.raises(ValueError, match="no_such_argument"):
+        SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
+
+
+def test_a_sweep_checks_the_distillation_envs_against_the_groups(tmp_path):
+    """A warm start whose envs do not divide into the groups is refused before any trial."""
+    import yaml
+
+    from agents.sweep.settings import SweepSettings
+
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
+    extras = {"randomize": {"road": ["flat", "iso_b"]}, "distill": {"envs": 3}}
+    path = tmp_path / "groups.yml"
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    with pytest.raises(ValueError, match="envs = 3 do not divide into the 2 groups"):
         SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
