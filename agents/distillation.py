@@ -22,11 +22,12 @@ from the wheel's equation in place of the integral, ``torque_reference="hold"`` 
 validation after the distillation from 1.023 to 1.015 × d_ideal (full observation, seed 0). Its
 label is the present torque corrected by K_p (λ* − λ), though, which a student must see λ − λ*
 to follow: the sensors student, which cannot, learnt to keep whatever torque it had on snow and
-ice (1.109 against 1.041 with the PI teacher). Where λ* is large it can: on dry the hold labels
-taught it to 1.055 against 1.071. ``teacher_hold_above: μ`` gives a stop whose friction peak
-μ_peak is at least μ the hold oracle's labels and every other stop the PI's (both oracles watch
-every stop, each keeping its own state); ``ppo_sensors.yml`` takes the hold oracle from
-μ_peak 0.45 (dry and wet) and the PI below (snow and ice).
+ice (1.109 against 1.041 with the PI teacher, validation after the distillation). Where λ* is
+large it can: on dry the hold labels taught it to 1.055 against 1.071. ``teacher_hold_above:
+μ`` gives a stop whose friction peak μ_peak is at least μ the hold oracle's labels and every
+other stop the PI's (both oracles watch every stop, each keeping its own state);
+``ppo_sensors.yml`` takes the hold oracle from μ_peak 0.45 (dry and wet) and the PI below (snow
+and ice).
 
 With ``randomize`` groups (:mod:`agents.experiment.randomization`) the envs are dealt out to
 the groups in turn, so ``envs`` must be a multiple of the number of groups.

@@ -398,19 +398,16 @@ def test_shipped_sensors_policy_beats_the_locked_wheel_under_noise_and_lag(senso
 
 @pytest.mark.slow
 def test_shipped_sensors_policy_meets_the_issue_bar_under_noise_and_lag(sensors_slice):
-    """Issue 10: mean ≤ 1.07 with noise 0.01 and a 10 ms lag (README: 1.041 on the grid)."""
+    """Issue 10: mean ≤ 1.07 with noise 0.01 and a 10 ms lag (README: 1.037 on the grid)."""
     _, rows, _ = sensors_slice
     ratios = [float(r["distance_ratio"]) for r in rows if r["controller"] == "policy_sensors"]
     assert np.mean(ratios) <= 1.07, ratios
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 10's bar for the sensors policy, per surface no worse than the rule-based ABS "
-    "under the same noise and lag, is not met on dry (README: 1.079 against 1.057 on the grid)",
-)
 def test_shipped_sensors_policy_is_no_worse_than_the_rule_based_abs_per_surface(sensors_slice):
+    """Issue 10: per surface no worse than the rule-based ABS, both with noise 0.01 and a 10 ms
+    lag (README: on the grid dry 1.054 against 1.057, ice 1.053 against 1.088)."""
     _, rows, _ = sensors_slice
     policy, abs_ = _surface_means(rows, "policy_sensors"), _surface_means(rows, "rule_based")
     for surface in policy:

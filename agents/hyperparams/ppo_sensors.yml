@@ -3,14 +3,17 @@
 # As ppo.yml, plus: the last 16 observations (64 ms) stacked, since one sample of the wheel speed
 # says nothing of the slip; and, in the `qcar-gym` section, the speed estimates of a production
 # ABS's reference-speed filter as two more inputs (`speed_estimate`, agents/estimation.py: v̂ from
-# the accelerometer and the wheel speed, and the slip λ̂ read off it), and training cars in 16
-# groups of sensor noise × actuator lag (agents/experiment/randomization.py), the nominal car
-# below (noise 0.01, 10 ms lag) being the validation's. The Zoo ignores that section and would
-# train on the nominal car only, without the estimates.
-# The teacher stays the PI oracle (`teacher_reference` left at `integral`): with the stateless
-# one that ppo.yml uses, whose label is the present torque corrected by the slip error, this
-# student (which cannot resolve that error on snow and ice) stopped at 1.109 after the
-# distillation against 1.041 (README "What was tried").
+# the accelerometer and the wheel speed, and the slip λ̂ read off it), and training cars in 32
+# groups of road (flat, ISO class B) × sensor noise × actuator lag
+# (agents/experiment/randomization.py), the nominal car below (ISO class A, noise 0.01, 10 ms
+# lag) being the validation's. The Zoo ignores that section and would train on the nominal car
+# only, without the estimates.
+# The teacher is the stateless hold oracle on the grippy stops (μ_peak ≥ 0.45: dry, wet) and the
+# PI oracle on the others (`teacher_hold_above`): the hold label is the present torque corrected
+# by the slip error, which this student resolves where λ* is large but not on snow and ice,
+# where it stopped at 1.109 after the distillation with the hold oracle on every stop; the PI
+# alone left dry behind the rule-based ABS (README "What was tried"). 32 distillation envs, one
+# per group.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
   policy: MlpPolicy
@@ -39,8 +42,11 @@ QuarterCarBrake-v0:
     sensor_noise: 0.01
     actuator_time_constant: 0.01
 qcar-gym:
-  distill: {rounds: 12, steps: 150000, final_learning_rate: 1.0e-5, weighting: stops}
+  distill:
+    {rounds: 12, steps: 150000, envs: 32, final_learning_rate: 1.0e-5, weighting: stops,
+     teacher_hold_above: 0.45}
   speed_estimate: true
   randomize:
+    road: [flat, iso_b]
     sensor_noise: [0.0, 0.01, 0.02, 0.03]
     actuator_time_constant: [0.002, 0.01, 0.02, 0.03]
