@@ -38,9 +38,9 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: A top-level section of a hyperparameter file that the RL Zoo ignores (it reads only the env
 #: id's entry): training steps of this project's own, merged into the entry by
 #: :func:`load_hyperparams`. ``distill``: the teacher-student warm start
-#: (:mod:`agents.distillation`); ``randomize``: groups of cars with other sensor noise and lag
-#: (:mod:`agents.experiment.randomization`); ``speed_estimate``: the reference-speed and slip
-#: estimates as extra inputs (:mod:`agents.estimation`).
+#: (:mod:`agents.distillation`); ``randomize``: groups of cars with other sensor noise, lag
+#: and road (:mod:`agents.experiment.randomization`); ``speed_estimate``: the reference-speed
+#: and slip estimates as extra inputs (:mod:`agents.estimation`).
 PROJECT_SECTION = "qcar-gym"
 PROJECT_KEYS = ("distill", "randomize", "speed_estimate")
 

@@ -113,6 +113,15 @@ class RunConfig:
             randomization.check_env_kwargs(env_kwargs)
             if distillation is not None:
                 distillation.check_groups(len(randomization.groups()))
+            overrides = dict(env_overrides or {})
+            clashes = sorted(set(overrides) & set(randomization.values))
+            if clashes:  # the training cars would keep the randomised values
+                key = clashes[0]
+                raise ValueError(
+                    f"--{key.replace('_', '-')} {overrides[key]!r} would set the validation "
+                    f"env only: the hyperparameters' randomize gives the training cars {key} = "
+                    f"{list(randomization.values[key])}; change that list instead"
+                )
         model_kwargs, notes = _fit_batch_size(algo, model_arguments(algo, entry), n_envs)
         config = cls(
             algo=algo,

@@ -10,10 +10,10 @@
 # only, without the estimates.
 # The teacher is the stateless hold oracle on the grippy stops (μ_peak ≥ 0.45: dry, wet) and the
 # PI oracle on the others (`teacher_hold_above`): the hold label is the present torque corrected
-# by the slip error, which this student resolves where λ* is large but not on snow and ice,
-# where it stopped at 1.109 after the distillation with the hold oracle on every stop; the PI
-# alone left dry behind the rule-based ABS (README "What was tried"). 32 distillation envs, one
-# per group.
+# by the slip error, which this student resolves where λ* is large but not on snow and ice:
+# with the hold oracle on every stop its validation after the distillation was 1.109 (snow
+# 1.241, ice 1.122); the PI alone left dry behind the rule-based ABS (README "What was
+# tried"). 32 distillation envs, one per group.
 QuarterCarBrake-v0:
   n_timesteps: !!float 4e6
   policy: MlpPolicy

@@ -218,17 +218,23 @@ def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
 
 
 def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkeypatch):
-    """``teacher_hold_above``: stops with μ_peak at or above it carry the hold oracle's labels,
-    the others the PI's; both oracles watch every stop (each keeps its own state)."""
+    """``teacher_hold_above``: a step of a stop whose μ_peak is at or above it carries the hold
+    oracle's label, every other step the PI's; both oracles watch every stop and start each
+    stop afresh. The fake oracles label a step by ± the μ_peak of the stop they see (hold +,
+    PI −); the threshold is wet's μ_peak exactly, so wet stops test the "at"."""
     import agents.distillation as distillation
 
-    labels = {"integral": -0.5, "hold": 0.5}
-    calls = {"integral": 0, "hold": 0}
+    resets = {"integral": 0, "hold": 0}
 
-    class Constant(OracleSlipController):
+    class Signed(OracleSlipController):
+        def reset(self):
+            super().reset()
+            resets[self.torque_reference] += 1
+
         def _act(self, obs):
-            calls[self.torque_reference] += 1
-            return np.array([labels[self.torque_reference]], dtype=np.float32)
+            mu_peak = self._base.snapshot().episode.mu_peak
+            sign = 1.0 if self.torque_reference == "hold" else -1.0
+            return np.array([sign * mu_peak], dtype=np.float32)
 
     captured = []
 
@@ -236,19 +242,25 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
         captured.append(y)
         return 0.0
 
-    monkeypatch.setattr(distillation, "OracleSlipController", Constant)
+    wet = QuarterCarBrakeEnv(**{**ENV, "surface": "wet"})
+    wet.reset(seed=0)
+    threshold = wet.snapshot().episode.mu_peak
+    monkeypatch.setattr(distillation, "OracleSlipController", Signed)
     monkeypatch.setattr(distillation, "_fit", recording_fit)
     venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
     model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
     config = DistillationConfig(
-        rounds=1, steps=800, envs=4, epochs=1, batch_size=128, teacher_hold_above=0.45
+        rounds=1, steps=4000, envs=4, epochs=1, batch_size=128, teacher_hold_above=threshold
     )
-    groups = ({"surface": "dry"}, {"surface": "ice"}, {"surface": "wet"}, {"surface": "snow"})
+    groups = [{"surface": s} for s in ("wet", "dry", "snow", "random_wide")]
     distill(model, ENV, config, normalizer=venv, groups=groups, seed=1, progress=False)
-    per_env = captured[-1].reshape(-1, 4)  # row: one step of the 4 envs
-    np.testing.assert_array_equal(per_env[:, [0, 2]], 0.5)  # dry, wet: μ_peak ≥ 0.45
-    np.testing.assert_array_equal(per_env[:, [1, 3]], -0.5)  # ice, snow
-    assert calls == {"integral": 800, "hold": 800}
+    labels = captured[-1][:, 0].reshape(-1, 4)  # row: one step of the 4 envs
+    assert np.all(labels[:, 0] == np.float32(threshold))  # wet: at the threshold, hold
+    held = labels > 0
+    np.testing.assert_array_equal(held, np.abs(labels) >= np.float32(threshold))
+    assert held[:, 1].all() and not held[:, 2].any()  # dry: hold; snow: PI
+    assert len(np.unique(labels[:, 3])) > 1  # random_wide: each stop labelled by its own μ_peak
+    assert resets["integral"] == resets["hold"] > 2 * 4  # the stops after the first ones too
 
 
 def test_the_shipped_files_choose_their_teachers():
@@ -281,7 +293,8 @@ def test_the_envs_must_divide_into_the_randomized_groups(tmp_path):
     with pytest.raises(ValueError, match="use a multiple of 3"):
         distill(None, {}, DistillationConfig(envs=4), groups=({}, {}, {}))
     entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": {"control_period": 0.01}}
-    extras = {"distill": {"envs": 2}, "randomize": {"road": ["flat", "iso_a", "iso_b", "iso_b"]}}
+    randomize = {"road": ["flat", "iso_b"], "sensor_noise": [0, 0.01]}
+    extras = {"distill": {"envs": 2}, "randomize": randomize}
     path = tmp_path / "groups.yml"
     path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
     with pytest.raises(ValueError, match="envs = 2 do not divide into the 4 groups"):

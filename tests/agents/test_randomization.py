@@ -158,3 +158,26 @@ def test_a_sweep_checks_the_distillation_envs_against_the_groups(tmp_path):
     path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
     with pytest.raises(ValueError, match="envs = 3 do not divide into the 2 groups"):
         SweepSettings.from_options(hyperparams=path, seeds=(0, 1), timesteps=1000)
+
+
+def test_a_command_line_value_of_a_randomized_argument_is_refused(tmp_path):
+    """``--road flat`` with ``randomize: road`` would change the validation env only (the
+    training cars keep the groups' roads): refused before any file, naming both."""
+    import yaml
+
+    from agents.experiment.config import RunConfig
+
+    entry = {"n_envs": 4, "n_timesteps": 1000, "env_kwargs": dict(BASE, v0=[5.0, 15.0])}
+    extras = {"randomize": {"road": ["flat", "iso_b"]}}
+    path = tmp_path / "roads.yml"
+    path.write_text(yaml.safe_dump({qcar_gym.ENV_ID: entry, "qcar-gym": extras}))
+    message = r"--road 'flat' would set the validation env only.*road = \['flat', 'iso_b'\]"
+    with pytest.raises(ValueError, match=message):
+        RunConfig.from_options(
+            algo="ppo", hyperparams=path, out=tmp_path / "run", env_overrides={"road": "flat"}
+        )
+    assert not (tmp_path / "run").exists()
+    config = RunConfig.from_options(
+        algo="ppo", hyperparams=path, out=tmp_path / "run", env_overrides={"surface": "dry"}
+    )
+    assert config.env_kwargs["surface"] == "dry"
