@@ -32,15 +32,17 @@ def test_each_shipped_policy_says_how_it_was_trained(name):
     assert kwargs.get("observation", "full") == name
     assert kwargs["control_period"] == 0.004 and kwargs["action_mapping"] == "log"
     randomize = policy.config["hyperparams"]["randomize"]
-    assert set(randomize) == {"sensor_noise", "actuator_time_constant"}
+    assert {"sensor_noise", "actuator_time_constant"} <= set(randomize)
     assert max(randomize["sensor_noise"]) == 0.03  # trained up to the noise it is tested at
     if name == "sensors":
+        assert randomize["road"] == ["flat", "iso_b"]  # the validation's ISO A lies between
         assert kwargs["observation"] == "sensors"
         assert (kwargs["sensor_noise"], kwargs["actuator_time_constant"]) == (0.01, 0.01)
         assert policy.frame_stack == 16
         assert policy.speed_estimate  # the reference speed and slip estimates as inputs
     else:
         assert kwargs["actuator_time_constant"] == 0.002 and "sensor_noise" not in kwargs
+        assert "road" not in randomize  # ISO A, the env's default road
         assert policy.frame_stack == 4
         assert not policy.speed_estimate
     assert policy.config["hyperparams"]["distill"]["rounds"] >= 1
