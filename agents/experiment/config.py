@@ -14,7 +14,7 @@ from agents.distillation import DistillationConfig
 from agents.estimation import wants_estimates
 from agents.experiment.checks import check_env_kwargs, check_options
 from agents.experiment.folders import ResumePoint, RunFolder, _now, _same_folder, check_folder
-from agents.experiment.randomization import Randomization
+from agents.experiment.randomization import check_randomized_entry
 from agents.policy import CONFIG_FILE
 from agents.training import (
     VALIDATION_SCENARIOS,
@@ -105,14 +105,10 @@ class RunConfig:
                 f"--timesteps {total} is the total of the run, and {str(point.model)!r} has "
                 f"{point.num_timesteps} steps already: give a larger total to train on"
             )
-        distillation = DistillationConfig.from_entry(entry.get("distill"))  # ValueError first
+        DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
         wants_estimates(entry)
-        randomization = Randomization.from_entry(entry.get("randomize"))
+        randomization = check_randomized_entry(entry, n_envs, env_kwargs)  # before any file
         if randomization is not None:
-            randomization.group_size(n_envs)  # ValueError before any file
-            randomization.check_env_kwargs(env_kwargs)
-            if distillation is not None:
-                distillation.check_groups(len(randomization.groups()))
             overrides = dict(env_overrides or {})
             clashes = sorted(set(overrides) & set(randomization.values))
             if clashes:  # the training cars would keep the randomised values

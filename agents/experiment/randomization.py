@@ -29,8 +29,8 @@ from qcar_gym.envs.episode import ENV_ROADS
 #: The env arguments a ``randomize`` entry may vary: what a real car's sensors and brake
 #: hydraulics vary in, and the road class (the observation keeps its shape across their values).
 RANDOMIZABLE = ("sensor_noise", "actuator_time_constant", "road")
-#: Of those, the ones whose values are names, not numbers.
-NAMED = ("road",)
+#: Of those, the ones whose values are names, not numbers, and the names allowed.
+NAMED: dict[str, tuple[str, ...]] = {"road": ENV_ROADS}
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,10 @@ class Randomization:
             if not isinstance(options, Sequence) or isinstance(options, str) or not options:
                 raise ValueError(f"randomize: {key} = {options!r} must be a non-empty list")
             if key in NAMED:
-                bad = [v for v in options if v not in ENV_ROADS]
+                bad = [v for v in options if v not in NAMED[key]]
                 if bad:
                     raise ValueError(
-                        f"randomize: road = {list(options)} has {bad}; allowed: {list(ENV_ROADS)}"
+                        f"randomize: {key} = {list(options)} has {bad}; allowed: {list(NAMED[key])}"
                     )
                 values[key] = tuple(str(v) for v in options)
                 continue
@@ -117,6 +117,26 @@ class Randomization:
                 f"{self.as_dict()}: use a multiple of {groups}"
             )
         return n_envs // groups
+
+
+def check_randomized_entry(
+    entry: Mapping[str, Any], n_envs: int, env_kwargs: Mapping[str, Any]
+) -> Randomization | None:
+    """The ``randomize`` of a hyperparameter entry, checked against the run before anything
+    starts: ``n_envs`` cars divide into its groups, every group observes what ``env_kwargs``
+    (the validation env) observe, and the ``distill`` envs divide into the groups;
+    ``ValueError`` naming what does not hold."""
+    from agents.distillation import DistillationConfig
+
+    randomization = Randomization.from_entry(entry.get("randomize"))
+    if randomization is None:
+        return None
+    randomization.group_size(n_envs)
+    randomization.check_env_kwargs(env_kwargs)
+    distillation = DistillationConfig.from_entry(entry.get("distill"))
+    if distillation is not None:
+        distillation.check_groups(len(randomization.groups()))
+    return randomization
 
 
 def randomized_batched_env(

@@ -20,8 +20,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from agents.distillation import DistillationConfig
-from agents.experiment.randomization import Randomization
+from agents.experiment.randomization import check_randomized_entry
 from agents.sweep.space import SearchSpace, space_path
 from agents.training import ALGORITHMS, hyperparams_path, load_hyperparams, package_versions
 
@@ -183,13 +182,8 @@ class SweepSettings:
         cars = int(n_envs if n_envs is not None else entry.get("n_envs", 64))
         if cars < 1:
             raise ValueError(f"--n-envs {cars} must be at least 1")
-        randomization = Randomization.from_entry(entry.get("randomize"))
-        if randomization is not None:  # every trial would fail: say it before any starts
-            randomization.group_size(cars)
-            randomization.check_env_kwargs(entry.get("env_kwargs") or {})
-            distillation = DistillationConfig.from_entry(entry.get("distill"))
-            if distillation is not None:
-                distillation.check_groups(len(randomization.groups()))
+        # every trial would fail: say it before any starts
+        check_randomized_entry(entry, cars, entry.get("env_kwargs") or {})
         every = (
             int(eval_freq) if eval_freq is not None else max(int(total) // DEFAULT_VALIDATIONS, 1)
         )
