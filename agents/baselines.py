@@ -224,6 +224,21 @@ MAX_RELEASE_TIME = 0.15
 
 #: The fail-safe reason of a stop that starts too slowly for the ABS to pay (not a fault).
 LOW_SPEED_REASON = "low speed at the start"
+#: Fail-safe reason of a stop whose slip the wheel-speed noise hides (σ_v > r_s v̂).
+NOISE_REASON = "wheel-speed noise too large for this speed"
+
+
+def start_fail_safe_reason(reference_speed: float, speed_noise: float) -> str:
+    """Why a stop should be braked fully from its start ("" if it should not): it starts below
+    START_SPEED [m/s] (too short for a cycle to pay), or the per-sample wheel-speed noise σ_v
+    (``speed_noise`` [m/s]) exceeds START_RESOLUTION × the speed estimate ``reference_speed``
+    [m/s] (the slip cannot be resolved at this speed). The start check of
+    :class:`RuleBasedABS` and of a trained policy's fail-safe (:class:`agents.policy.FailSafe`)."""
+    if reference_speed < START_SPEED:
+        return LOW_SPEED_REASON
+    if speed_noise > START_RESOLUTION * reference_speed:
+        return NOISE_REASON
+    return ""
 
 
 def _smoothing(step: float, time_constant: float) -> float:
@@ -645,12 +660,10 @@ class RuleBasedABS(BaseController):
 
     def _fail_safe_reason(self) -> str:
         """Why the ABS should brake fully from now on ("" if it should not)."""
-        v_ref = self.observer.vehicle
         if self.first_cycle and self.torque == 0.0:
-            if v_ref < START_SPEED:
-                return LOW_SPEED_REASON
-            if self.speed_noise > START_RESOLUTION * v_ref:
-                return "wheel-speed noise too large for this speed"
+            reason = start_fail_safe_reason(self.observer.vehicle, self.speed_noise)
+            if reason:
+                return reason
         integrated = abs(self.observer.integrated)
         bound = max(PLAUSIBLE_SPEED_ERROR * integrated, PLAUSIBLE_SPEED_ERROR_MIN)
         if self.observer.disagreement() > bound + 2.0 * NOISE_SIGMAS * self.speed_noise:

@@ -77,17 +77,33 @@ class TrainedPolicy:
         """The observation the policy was trained on (channels and scales)."""
         return EnvSetup.from_kwargs(**self.env_kwargs).layout
 
-    def for_env(self, env: Any) -> Any:
-        """A predictor of this policy for ``env``: itself when ``env``'s observation is the
-        training one, else a :class:`ChannelAdapter` that picks the training channels by name
-        (and rescales them), e.g. for an env with an actuator lag the policy was not trained
-        with. ``ValueError`` naming a channel the policy needs and ``env`` lacks."""
+    @functools.cached_property
+    def trained_speed_noise(self) -> float:
+        """The largest per-sample wheel-speed noise σ_v [m/s] the policy was trained with: the
+        largest ``sensor_noise`` of its env or of its ``randomize`` groups, times its
+        wheel-speed channel's scale (its v0 range top)."""
+        noises = [float(self.env_kwargs.get("sensor_noise", 0.0))]
+        randomize = (self.config.get("hyperparams") or {}).get("randomize") or {}
+        noises += [float(value) for value in randomize.get("sensor_noise", ())]
+        return max(noises) * self.layout.scale("wheel_speed")
+
+    def for_env(self, env: Any, fail_safe: bool = True) -> Any:
+        """A predictor of this policy for ``env``.
+
+        Without ``fail_safe``: itself when ``env``'s observation is the training one, else a
+        :class:`ChannelAdapter` that picks the training channels by name (and rescales them),
+        e.g. for an env with an actuator lag the policy was not trained with. With it (the
+        default) that predictor behind a :class:`FailSafe`, which brakes fully through the
+        stops that a production ABS would not cycle and that lie outside the policy's training
+        (its docstring). ``ValueError`` naming a channel the policy needs and ``env`` lacks."""
+        predictor: Any = self
         given = env.observation_layout
-        if given.names == self.layout.names and np.array_equal(given.high, self.layout.high):
-            scales = [given.scale(n) for n in given.names]
-            if scales == [self.layout.scale(n) for n in given.names]:
-                return self
-        return ChannelAdapter(self, self.layout, given)
+        same = given.names == self.layout.names and np.array_equal(given.high, self.layout.high)
+        if not same or [given.scale(n) for n in given.names] != [
+            self.layout.scale(n) for n in given.names
+        ]:
+            predictor = ChannelAdapter(self, self.layout, given)
+        return FailSafe(predictor, env, self.trained_speed_noise) if fail_safe else predictor
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict`` on a raw observation (or a batch). A policy trained on stacked
@@ -160,6 +176,86 @@ class EstimatorState:
 
     estimates: Any  # agents.estimation.SpeedEstimates
     stack: np.ndarray | None = None
+
+
+#: Fail-safe reason of a stop whose wheel-speed noise the policy was not trained with.
+UNTRAINED_NOISE_REASON = "wheel-speed noise beyond the policy's training"
+
+
+class FailSafe:
+    """A trained policy's predictor behind the fail-safe of a production ABS.
+
+    At the first observation of each stop (``episode_start``, or no ``state``) it decides, from
+    the wheel-speed reading v̂ (the wheel still rolls freely) and the env's per-sample
+    wheel-speed noise σ_v = ``sensor_noise`` × its wheel-speed scale [m/s], whether the policy
+    may brake this stop. It may not, and the action is full braking (a = +1, as
+    :class:`agents.LockedWheel`) for the whole stop, with the reason in :attr:`fail_safe`, when
+
+    * the rule-based ABS would not cycle either (:func:`agents.baselines.
+      start_fail_safe_reason`): v̂ below START_SPEED, or σ_v > START_RESOLUTION v̂ (the slip
+      cannot be resolved at this speed);
+    * σ_v exceeds the largest the policy was trained with
+      (:attr:`TrainedPolicy.trained_speed_noise`): a learned controller is not trusted outside
+      its training (``UNTRAINED_NOISE_REASON``).
+
+    Otherwise the actions are the policy's, bit for bit (it is run on every observation, so
+    that its state is the same as without the fail-safe). Takes one env's observations or a
+    batch (one decision per row). Its ``state`` is a :class:`FailSafeState`: the policy's own
+    and the decisions, so that, as with SB3, a None ``state`` or an ``episode_start`` starts a
+    stop.
+    """
+
+    def __init__(self, predictor: Any, env: Any, trained_speed_noise: float) -> None:
+        base = getattr(env, "unwrapped", env)
+        layout = base.observation_layout
+        self.predictor = predictor
+        self._wheel = layout.index("wheel_speed")
+        self._wheel_scale = layout.scale("wheel_speed")
+        #: σ_v of the env's wheel-speed channel, per sample [m/s].
+        self.speed_noise = float(base.sensor_noise) * self._wheel_scale
+        #: The largest σ_v the policy was trained with [m/s].
+        self.trained_speed_noise = float(trained_speed_noise)
+        #: Why the (first) env's present stop is braked fully ("" while the policy brakes it).
+        self.fail_safe = ""
+
+    def reason(self, wheel_speed: float) -> str:
+        """The fail-safe reason of a stop whose first wheel-speed reading is ``wheel_speed``
+        [m/s] ("" if the policy brakes it)."""
+        from agents.baselines import start_fail_safe_reason
+
+        if self.speed_noise > self.trained_speed_noise * (1.0 + 1e-9):
+            return UNTRAINED_NOISE_REASON
+        return start_fail_safe_reason(max(wheel_speed, 0.0), self.speed_noise)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        from agents.baselines import FULL_BRAKE
+
+        rows = np.asarray(obs, dtype=np.float32).reshape(-1, np.shape(obs)[-1])
+        inner, reasons = None, [""] * len(rows)
+        starts = np.ones(len(rows), dtype=bool)
+        if isinstance(state, FailSafeState) and len(state.reasons) == len(rows):
+            inner, reasons = state.inner, list(state.reasons)
+            starts = np.zeros(len(rows), dtype=bool)
+            if episode_start is not None:
+                starts = np.broadcast_to(np.asarray(episode_start, dtype=bool), starts.shape)
+        for i in np.flatnonzero(starts):
+            reasons[i] = self.reason(float(rows[i, self._wheel]) * self._wheel_scale)
+        action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
+        braked = np.array([bool(r) for r in reasons])
+        if braked.any():
+            action = np.array(action, copy=True)
+            action.reshape(len(rows), -1)[braked] = FULL_BRAKE
+        self.fail_safe = reasons[0]
+        return action, FailSafeState(inner, tuple(reasons))
+
+
+@dataclass(frozen=True)
+class FailSafeState:
+    """The ``state`` of a :class:`FailSafe`: the policy's own ``state`` and, per env, why its
+    present stop is braked fully ("" where the policy brakes it)."""
+
+    inner: Any
+    reasons: tuple[str, ...]
 
 
 class ChannelAdapter:

@@ -332,10 +332,11 @@ def test_a_policy_runs_on_an_env_with_a_lag_it_was_not_trained_with(tiny_run):
     out, _ = tiny_run
     policy = load_policy(out)
     plain = QuarterCarBrakeEnv(**policy.env_kwargs)
-    assert policy.for_env(plain) is policy
+    assert policy.for_env(plain, fail_safe=False) is policy
     lagged = QuarterCarBrakeEnv(**policy.env_kwargs, actuator_time_constant=0.02)
-    adapter = policy.for_env(lagged)
+    adapter = policy.for_env(lagged, fail_safe=False)
     assert isinstance(adapter, ChannelAdapter)
+    assert policy.for_env(lagged).predictor.__class__ is ChannelAdapter  # behind the fail-safe
     obs, _ = lagged.reset(seed=2)
     assert obs.shape == (7,)
     for _ in range(5):

@@ -4,15 +4,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from agents import LockedWheel
+from agents.baselines import FULL_BRAKE, LOW_SPEED_REASON, NOISE_REASON
 from agents.policy import (
     PRETRAINED,
     PRETRAINED_DIR,
+    UNTRAINED_NOISE_REASON,
     PolicyLoadError,
     load_policy,
     resolve_model_path,
 )
+from qcar_gym.envs import QuarterCarBrakeEnv
 
 
 def test_names_select_the_shipped_policies_and_paths_stay_paths(tmp_path, monkeypatch):
@@ -47,3 +52,75 @@ def test_each_shipped_policy_says_how_it_was_trained(name):
         assert not policy.speed_estimate
     assert policy.config["hyperparams"]["distill"]["rounds"] >= 1
     assert policy.config["seed"] == 0  # the shipped seed (README: the seed statistics)
+
+
+def _stop(env, controller, v0: float, seed: int = 0):
+    """One stop from ``v0`` [m/s] on dry: the actions, the final info and the controller's
+    last fail-safe reason."""
+    obs, _ = env.reset(seed=seed, options={"surface": "dry", "v0": v0})
+    state, start, actions = None, True, []
+    while True:
+        action, state = controller.predict(obs, state, episode_start=start)
+        start = False
+        actions.append(np.array(action, copy=True))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return np.array(actions), info, getattr(controller, "fail_safe", "")
+
+
+def test_the_trained_noise_is_the_largest_of_the_training_groups():
+    for name in ("full", "sensors"):
+        policy = load_policy(name)
+        top = policy.layout.scale("wheel_speed")  # the v0 range top [m/s]
+        assert policy.trained_speed_noise == pytest.approx(0.03 * top)
+
+
+@pytest.mark.parametrize("name", ["full", "sensors"])
+def test_inside_its_training_the_fail_safe_changes_nothing(name):
+    """At noise 0.01 from 80 km/h the policy brakes the stop: its actions bit for bit."""
+    policy = load_policy(name)
+    env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "sensor_noise": 0.01})
+    guarded, info, reason = _stop(env, policy.for_env(env), 80 / 3.6)
+    plain, plain_info, _ = _stop(env, policy.for_env(env, fail_safe=False), 80 / 3.6)
+    assert reason == ""
+    np.testing.assert_array_equal(guarded, plain)
+    assert info["stopping_distance"] == plain_info["stopping_distance"]
+    assert (guarded < 1.0).any()  # it modulates
+
+
+@pytest.mark.parametrize(
+    ("top_kmh", "noise", "v0_kmh", "expected"),
+    [
+        (200.0, 0.03, 100.0, UNTRAINED_NOISE_REASON),  # σ_v 1.67 m/s > 0.03 × 36.1 m/s
+        (130.0, 0.03, 30.0, NOISE_REASON),  # σ_v 1.08 m/s > 0.1 × 8.3 m/s
+        (130.0, 0.0, 8.0, LOW_SPEED_REASON),  # 2.2 m/s < START_SPEED
+    ],
+)
+def test_outside_its_training_the_policy_brakes_fully(top_kmh, noise, v0_kmh, expected):
+    """Where the rule-based ABS would not cycle either, or with more wheel-speed noise than any
+    training car had, the sensors policy brakes like the locked wheel, and says why."""
+    policy = load_policy("sensors")
+    kwargs = {**policy.env_kwargs, "sensor_noise": noise, "v0": (v0_kmh / 3.6, top_kmh / 3.6)}
+    env = QuarterCarBrakeEnv(**kwargs)
+    actions, info, reason = _stop(env, policy.for_env(env), v0_kmh / 3.6)
+    assert reason == expected
+    assert (actions == FULL_BRAKE).all()
+    _, locked, _ = _stop(env, LockedWheel(env), v0_kmh / 3.6)
+    assert info["stopping_distance"] == locked["stopping_distance"]
+
+
+def test_the_fail_safe_decides_per_env_and_per_stop():
+    """A batch of two cars, one of which starts too slowly: only that row brakes fully, and an
+    episode start of that row alone lets the policy brake its next stop."""
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**policy.env_kwargs)
+    guard = policy.for_env(env)
+    fast, _ = env.reset(seed=0, options={"v0": 80 / 3.6})
+    slow, _ = env.reset(seed=0, options={"v0": 2.0})
+    batch = np.stack([fast, slow])
+    action, state = guard.predict(batch, None, episode_start=np.array([True, True]))
+    assert state.reasons == ("", LOW_SPEED_REASON)
+    assert action[1, 0] == FULL_BRAKE and action[0, 0] < FULL_BRAKE
+    action, state = guard.predict(batch[::-1], state, episode_start=np.array([False, True]))
+    assert state.reasons == ("", "")  # row 0 keeps its decision, row 1 re-decides (80 km/h)
+    assert guard.fail_safe == ""

@@ -168,7 +168,7 @@ def test_fail_safe_brakes_fully_when_the_estimate_fails(fault, monkeypatch):
 def test_noise_too_large_for_the_speed_brakes_fully_from_the_start():
     env = make_env(noise=0.03)  # σ_v = 1.7 m/s per sample: no slip resolution at 40 km/h
     result = stop(RuleBasedABS, env, options(0.3, 40.0))
-    assert result["controller"].fail_safe == "wheel-speed noise too large for this speed"
+    assert result["controller"].fail_safe == B.NOISE_REASON
     locked = stop(LockedWheel, make_env(), options(0.3, 40.0))
     assert result["stopping_distance"] == locked["stopping_distance"]  # full brake throughout
 
