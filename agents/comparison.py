@@ -18,6 +18,7 @@ name                    label             runs on
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,13 +35,15 @@ def policy_controller(
     trust: bool = False,
     name: str = "policy",
     color: str = "C0",
+    fail_safe: bool = True,
 ) -> ControllerSpec:
     """The trained policy at ``model_path`` (a run folder or model .zip, or a shipped policy's
     name; None: the shipped full-observation one), as the controller ``name``.
 
     Its label names its algorithm and, for the production sensors, the observation ("PPO
     policy", "PPO policy (sensors)", ...). ``trust`` loads old-format (pickled) files, which
-    executes code from them (:func:`agents.load_policy`). Raises
+    executes code from them (:func:`agents.load_policy`). Each env gets the policy behind its
+    fail-safe (:class:`agents.policy.FailSafe`), without it for ``fail_safe=False``. Raises
     :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """
     from agents.policy import load_policy  # the training stack, only when a policy is asked for
@@ -49,7 +52,8 @@ def policy_controller(
     label = f"{policy.config.get('algo', 'ppo').upper()} policy"
     if policy.env_kwargs.get("observation") == "sensors":
         label += " (sensors)"
-    return ControllerSpec(name, label, dict(policy.env_kwargs), policy.for_env, color)
+    make = functools.partial(policy.for_env, fail_safe=fail_safe)
+    return ControllerSpec(name, label, dict(policy.env_kwargs), make, color)
 
 
 BASELINES = {
@@ -67,12 +71,14 @@ def default_controllers(
     *,
     trust: bool = False,
     sensors_model_path: str | Path | None = None,
+    fail_safe: bool = True,
 ) -> list[ControllerSpec]:
     """The specs of ``names`` (out of :data:`CONTROLLER_NAMES`), in that order.
 
     All names are checked before the policies (if named) are loaded: ``"policy"`` from
     ``model_path``, ``"policy_sensors"`` from ``sensors_model_path`` (default: the shipped
-    sensors policy); with ``trust`` old-format pickled files too, executing code from them.
+    sensors policy); with ``trust`` old-format pickled files too, executing code from them;
+    behind their fail-safe unless not ``fail_safe``.
 
     Raises:
         ValueError: an unknown or repeated name, or no name; ``PolicyLoadError`` (a
@@ -87,9 +93,13 @@ def default_controllers(
     check_distinct("controllers", names)
     specs = {}
     if "policy" in names:
-        specs["policy"] = policy_controller(model_path, trust=trust)
+        specs["policy"] = policy_controller(model_path, trust=trust, fail_safe=fail_safe)
     if "policy_sensors" in names:
         specs["policy_sensors"] = policy_controller(
-            sensors_model_path or "sensors", trust=trust, name="policy_sensors", color="C4"
+            sensors_model_path or "sensors",
+            trust=trust,
+            name="policy_sensors",
+            color="C4",
+            fail_safe=fail_safe,
         )
     return [specs[n] if n in specs else BASELINES[n] for n in names]

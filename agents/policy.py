@@ -18,6 +18,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from agents.baselines import FULL_BRAKE, start_fail_safe_reason
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
 from qcar_gym.envs.setup import EnvSetup
 from qcar_gym.envs.spec import ACTUATOR_CHANNEL, ObservationLayout
@@ -78,14 +79,23 @@ class TrainedPolicy:
         return EnvSetup.from_kwargs(**self.env_kwargs).layout
 
     @functools.cached_property
-    def trained_speed_noise(self) -> float:
-        """The largest per-sample wheel-speed noise σ_v [m/s] the policy was trained with: the
-        largest ``sensor_noise`` of its env or of its ``randomize`` groups, times its
-        wheel-speed channel's scale (its v0 range top)."""
+    def trained_noise(self) -> float:
+        """The largest ``sensor_noise`` [-] (in observation units) the policy was trained
+        with: of its env or of its ``randomize`` groups."""
+        from agents.experiment.randomization import Randomization
+
         noises = [float(self.env_kwargs.get("sensor_noise", 0.0))]
-        randomize = (self.config.get("hyperparams") or {}).get("randomize") or {}
-        noises += [float(value) for value in randomize.get("sensor_noise", ())]
-        return max(noises) * self.layout.scale("wheel_speed")
+        hyperparams = self.config.get("hyperparams") or {}
+        randomize = Randomization.from_entry(hyperparams.get("randomize"))
+        if randomize is not None:
+            noises += [float(v) for v in randomize.values.get("sensor_noise", ())]
+        return max(noises)
+
+    @property
+    def trained_speed_noise(self) -> float:
+        """The largest per-sample wheel-speed noise σ_v [m/s] the policy was trained with:
+        :attr:`trained_noise` times its wheel-speed channel's scale (its v0 range top)."""
+        return self.trained_noise * self.layout.scale("wheel_speed")
 
     def for_env(self, env: Any, fail_safe: bool = True) -> Any:
         """A predictor of this policy for ``env``.
@@ -94,16 +104,25 @@ class TrainedPolicy:
         :class:`ChannelAdapter` that picks the training channels by name (and rescales them),
         e.g. for an env with an actuator lag the policy was not trained with. With it (the
         default) that predictor behind a :class:`FailSafe`, which brakes fully through the
-        stops that a production ABS would not cycle and that lie outside the policy's training
-        (its docstring). ``ValueError`` naming a channel the policy needs and ``env`` lacks."""
-        predictor: Any = self
+        stops that a production ABS would not cycle or that lie outside the policy's training
+        (its docstring); pass the ``state`` it returns back to it, as SB3's convention has it:
+        a None ``state`` starts a stop. ``ValueError`` naming a channel the policy needs and
+        ``env`` lacks."""
         given = env.observation_layout
-        same = given.names == self.layout.names and np.array_equal(given.high, self.layout.high)
-        if not same or [given.scale(n) for n in given.names] != [
-            self.layout.scale(n) for n in given.names
-        ]:
+        predictor: Any = self
+        if not self._is_training_layout(given):
             predictor = ChannelAdapter(self, self.layout, given)
-        return FailSafe(predictor, env, self.trained_speed_noise) if fail_safe else predictor
+        if not fail_safe:
+            return predictor
+        noise = float(env.sensor_noise)
+        return FailSafe(predictor, given, noise, self.trained_noise, self.trained_speed_noise)
+
+    def _is_training_layout(self, given: ObservationLayout) -> bool:
+        """Whether ``given`` has the training channels, bounds and scales."""
+        trained = self.layout
+        if given.names != trained.names or not np.array_equal(given.high, trained.high):
+            return False
+        return [given.scale(n) for n in given.names] == [trained.scale(n) for n in given.names]
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict`` on a raw observation (or a batch). A policy trained on stacked
@@ -185,55 +204,78 @@ UNTRAINED_NOISE_REASON = "wheel-speed noise beyond the policy's training"
 class FailSafe:
     """A trained policy's predictor behind the fail-safe of a production ABS.
 
-    At the first observation of each stop (``episode_start``, or no ``state``) it decides, from
-    the wheel-speed reading v̂ (the wheel still rolls freely) and the env's per-sample
-    wheel-speed noise σ_v = ``sensor_noise`` × its wheel-speed scale [m/s], whether the policy
-    may brake this stop. It may not, and the action is full braking (a = +1, as
-    :class:`agents.LockedWheel`) for the whole stop, with the reason in :attr:`fail_safe`, when
+    At the first observation of each stop it decides, from the wheel-speed reading v̂ (the
+    wheel still rolls freely) and the env's per-sample wheel-speed noise σ_v = ``sensor_noise``
+    × its wheel-speed scale [m/s], whether the policy brakes this stop. Full braking (a = +1, as
+    :class:`agents.LockedWheel`) for the whole stop instead, with the reason in
+    :attr:`fail_safe`, when
 
-    * the rule-based ABS would not cycle either (:func:`agents.baselines.
-      start_fail_safe_reason`): v̂ below START_SPEED, or σ_v > START_RESOLUTION v̂ (the slip
-      cannot be resolved at this speed);
-    * σ_v exceeds the largest the policy was trained with
-      (:attr:`TrainedPolicy.trained_speed_noise`): a learned controller is not trusted outside
-      its training (``UNTRAINED_NOISE_REASON``).
+    * the rule-based ABS would not cycle either
+      (:func:`agents.baselines.start_fail_safe_reason`): v̂ below START_SPEED, or σ_v >
+      START_RESOLUTION v̂ (the slip cannot be resolved at this speed; decided on the one
+      reading, as the rule-based ABS does);
+    * the env's noise exceeds the largest the policy was trained with, in m/s on the wheel
+      speed (:attr:`TrainedPolicy.trained_speed_noise`) or in observation units on any channel
+      (:attr:`TrainedPolicy.trained_noise`): a learned controller is not trusted outside its
+      training (``UNTRAINED_NOISE_REASON``).
 
-    Otherwise the actions are the policy's, bit for bit (it is run on every observation, so
-    that its state is the same as without the fail-safe). Takes one env's observations or a
-    batch (one decision per row). Its ``state`` is a :class:`FailSafeState`: the policy's own
-    and the decisions, so that, as with SB3, a None ``state`` or an ``episode_start`` starts a
-    stop.
+    Otherwise the actions are the policy's, bit for bit: it runs on every observation (so that
+    its state is the one it has without the fail-safe) and its action is returned as it is.
+    Takes one env's observations or a batch (one decision per row). Its ``state`` is a
+    :class:`FailSafeState`, the policy's own and the decisions; pass it back at every step: a
+    None ``state`` (or one of another batch size) starts a stop in every row, an
+    ``episode_start`` in its rows.
+
+    Args:
+        predictor: the policy (or its :class:`ChannelAdapter`) for this env.
+        layout: the env's observation layout.
+        sensor_noise: the env's ``sensor_noise`` [-].
+        trained_noise, trained_speed_noise: the largest the policy was trained with [-], [m/s].
     """
 
-    def __init__(self, predictor: Any, env: Any, trained_speed_noise: float) -> None:
-        base = getattr(env, "unwrapped", env)
-        layout = base.observation_layout
+    def __init__(
+        self,
+        predictor: Any,
+        layout: ObservationLayout,
+        sensor_noise: float,
+        trained_noise: float,
+        trained_speed_noise: float,
+    ) -> None:
         self.predictor = predictor
         self._wheel = layout.index("wheel_speed")
         self._wheel_scale = layout.scale("wheel_speed")
         #: σ_v of the env's wheel-speed channel, per sample [m/s].
-        self.speed_noise = float(base.sensor_noise) * self._wheel_scale
-        #: The largest σ_v the policy was trained with [m/s].
-        self.trained_speed_noise = float(trained_speed_noise)
+        self.speed_noise = float(sensor_noise) * self._wheel_scale
+        # the same noise computed from two layouts may differ in the last bit
+        tolerance = 1.0 + 1e-9
+        #: Whether the env's noise is beyond the policy's training.
+        self.untrained = (
+            float(sensor_noise) > trained_noise * tolerance
+            or self.speed_noise > trained_speed_noise * tolerance
+        )
         #: Why the (first) env's present stop is braked fully ("" while the policy brakes it).
         self.fail_safe = ""
 
     def reason(self, wheel_speed: float) -> str:
         """The fail-safe reason of a stop whose first wheel-speed reading is ``wheel_speed``
         [m/s] ("" if the policy brakes it)."""
-        from agents.baselines import start_fail_safe_reason
-
-        if self.speed_noise > self.trained_speed_noise * (1.0 + 1e-9):
+        if self.untrained:
             return UNTRAINED_NOISE_REASON
-        return start_fail_safe_reason(max(wheel_speed, 0.0), self.speed_noise)
+        return start_fail_safe_reason(wheel_speed, self.speed_noise)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        from agents.baselines import FULL_BRAKE
-
-        rows = np.asarray(obs, dtype=np.float32).reshape(-1, np.shape(obs)[-1])
+        """SB3's ``predict``: the policy's action, or full braking in the rows whose stop the
+        fail-safe brakes, and the :class:`FailSafeState`."""
+        if state is not None and not isinstance(state, FailSafeState):
+            raise TypeError(
+                f"state of type {type(state).__name__}: pass back the FailSafeState that this "
+                "predictor returned (or None at the start of a stop)"
+            )
+        rows = np.atleast_1d(np.asarray(obs, dtype=np.float32))
+        rows = rows.reshape(-1, rows.shape[-1])
         inner, reasons = None, [""] * len(rows)
         starts = np.ones(len(rows), dtype=bool)
-        if isinstance(state, FailSafeState) and len(state.reasons) == len(rows):
+        if state is not None and len(state.reasons) == len(rows):
             inner, reasons = state.inner, list(state.reasons)
             starts = np.zeros(len(rows), dtype=bool)
             if episode_start is not None:
@@ -241,11 +283,11 @@ class FailSafe:
         for i in np.flatnonzero(starts):
             reasons[i] = self.reason(float(rows[i, self._wheel]) * self._wheel_scale)
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
-        braked = np.array([bool(r) for r in reasons])
+        braked = np.array([bool(r) for r in reasons], dtype=bool)
         if braked.any():
             action = np.array(action, copy=True)
             action.reshape(len(rows), -1)[braked] = FULL_BRAKE
-        self.fail_safe = reasons[0]
+        self.fail_safe = reasons[0] if reasons else ""
         return action, FailSafeState(inner, tuple(reasons))
 
 
@@ -439,7 +481,8 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
     actuator lag, so its observation has the actuator's torque limit too),
     ``load_policy("sensors")`` the shipped policy for the production sensors (wheel speed and
     accelerometer); both were trained with sensor noise and actuator lag, and their
-    ``env_kwargs`` say how. ``policy.for_env(env)`` runs one on an env with other channels.
+    ``env_kwargs`` say how. ``policy.for_env(env)`` runs one on an env (also one with other
+    channels) behind its fail-safe (:class:`FailSafe`).
 
     A run folder gives its ``best/model.zip`` (best on the validation scenarios) if there is
     one, else its final ``model.zip``. The run's ``config.json`` (next to the model or in its

@@ -1,5 +1,6 @@
 """Robustness study of the rule-based ABS: ``python benchmarks/bench_rule_based_abs.py``;
-``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead,
+``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead
+(behind its fail-safe, :class:`agents.policy.FailSafe`; ``--no-fail-safe`` for the bare policy),
 ``oracle`` / ``oracle_hold`` the privileged slip oracle (PI / hold torque) at the policies' 4 ms
 control.
 
@@ -135,13 +136,16 @@ ORACLE_REFERENCES = {"oracle": "integral", "oracle_hold": "hold"}
 ORACLE_ENV = {"control_period": 0.004, "action_mapping": "log"}
 
 
-def make_controller(name: str, model: str | None) -> Callable[[Cell, float], tuple[Any, Any]]:
+def make_controller(
+    name: str, model: str | None, fail_safe: bool = True
+) -> Callable[[Cell, float], tuple[Any, Any]]:
     """``make(cell, speed_scale_kmh) -> (env, controller)`` for ``--controller``: the rule-based
     ABS on the sensors, or a trained policy (``policy``: the shipped full-observation one,
     ``policy_sensors``: the sensors one, or ``--model``) on its own env arguments with the
     cell's noise, lag and the v0 range up to the speed scale (the policy reads its channels
-    rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale), or the
-    slip oracle (``oracle``, ``oracle_hold``) at :data:`ORACLE_ENV`."""
+    rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale; behind its
+    :class:`agents.policy.FailSafe` unless not ``fail_safe``), or the slip oracle (``oracle``,
+    ``oracle_hold``) at :data:`ORACLE_ENV`."""
     if name == "rule_based":
 
         def rule(cell: Cell, scale: float) -> tuple[Any, Any]:
@@ -176,7 +180,7 @@ def make_controller(name: str, model: str | None) -> Callable[[Cell, float], tup
                 "max_episode_time": MAX_EPISODE_TIME,
             }
         )
-        return env, policy.for_env(env)
+        return env, policy.for_env(env, fail_safe=fail_safe)
 
     return trained
 
@@ -316,16 +320,23 @@ def main(argv: list[str] | None = None) -> None:
         help="the controller studied (default: %(default)s)",
     )
     parser.add_argument("--model", help="a policy's run folder (default: the shipped one)")
+    parser.add_argument(
+        "--no-fail-safe",
+        action="store_true",
+        help="a policy without its fail-safe (agents.policy.FailSafe)",
+    )
     parser.add_argument("--json", help="also write every stop to this JSON file")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    if args.no_fail_safe and not args.controller.startswith("policy"):
+        parser.error(f"--no-fail-safe is for a policy, not --controller {args.controller}")
     if not (math.isfinite(args.speed_scale) and 10.0 <= args.speed_scale <= 200.0):
         raise SystemExit(f"--speed-scale {args.speed_scale!r} must be in [10, 200] km/h")
     grid, jumps = (QUICK_GRID, QUICK_JUMPS) if args.quick else (FULL_GRID, JUMPS)
     cells = [c for c in grid_cells(grid, jumps) if c.speed_kmh <= args.speed_scale]
     locked = locked_distances(args.seed, args.speed_scale)
-    make = make_controller(args.controller, args.model)
+    make = make_controller(args.controller, args.model, fail_safe=not args.no_fail_safe)
     start = time.perf_counter()
     rows = []
     with progress(len(cells), "stops", disable=args.no_progress) as bar:
@@ -335,7 +346,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{len(rows)} stops in {time.perf_counter() - start:.0f} s (seed {args.seed})")
     print_tables(rows, args.plain, CONTROLLERS[args.controller])
     if args.json:
-        write_json(args.json, {"seed": args.seed, "speed_scale_kmh": args.speed_scale,
+        write_json(args.json, {"controller": args.controller,
+                               "fail_safe": not args.no_fail_safe,
+                               "seed": args.seed, "speed_scale_kmh": args.speed_scale,
                                "stops": rows})  # fmt: skip
 
 

@@ -119,6 +119,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="skip the robustness table (noise 0/0.01/0.03 × lag 0/10/30 ms on a small grid)",
     )
     parser.add_argument(
+        "--no-fail-safe",
+        action="store_true",
+        help="run the policies without their fail-safe (agents.policy.FailSafe), which brakes "
+        "fully through stops outside their training",
+    )
+    parser.add_argument(
         "--trust-model",
         action="store_true",
         help="load old-format (pickled) model files: this EXECUTES CODE from them",
@@ -135,7 +141,11 @@ def main(argv: list[str] | None = None) -> int:
         grid = parse_grid(args.surfaces, args.speeds, args.roads, args.episodes, args.seed)
         conditions = evaluation_conditions(args.sensor_noise, args.actuator_time_constant)
         controllers = default_controllers(
-            names, args.model, trust=args.trust_model, sensors_model_path=args.sensors_model
+            names,
+            args.model,
+            trust=args.trust_model,
+            sensors_model_path=args.sensors_model,
+            fail_safe=not args.no_fail_safe,
         )
         check_writable(out, OUTPUT_FILES)
     except ValueError as error:

@@ -326,7 +326,7 @@ def test_a_frame_stacked_run_trains_and_its_policy_stacks_like_vecframestack(tmp
 
 def test_a_policy_runs_on_an_env_with_a_lag_it_was_not_trained_with(tiny_run):
     """The adapter reads the training channels by name; the actuator channel is left out."""
-    from agents.policy import ChannelAdapter, load_policy
+    from agents.policy import ChannelAdapter, FailSafe, load_policy
     from qcar_gym.envs import QuarterCarBrakeEnv
 
     out, _ = tiny_run
@@ -336,7 +336,9 @@ def test_a_policy_runs_on_an_env_with_a_lag_it_was_not_trained_with(tiny_run):
     lagged = QuarterCarBrakeEnv(**policy.env_kwargs, actuator_time_constant=0.02)
     adapter = policy.for_env(lagged, fail_safe=False)
     assert isinstance(adapter, ChannelAdapter)
-    assert policy.for_env(lagged).predictor.__class__ is ChannelAdapter  # behind the fail-safe
+    guarded = policy.for_env(lagged)  # the adapter behind the fail-safe
+    assert isinstance(guarded, FailSafe) and isinstance(guarded.predictor, ChannelAdapter)
+    assert policy.for_env(plain).predictor is policy
     obs, _ = lagged.reset(seed=2)
     assert obs.shape == (7,)
     for _ in range(5):

@@ -14,6 +14,7 @@ from agents.policy import (
     PRETRAINED_DIR,
     UNTRAINED_NOISE_REASON,
     PolicyLoadError,
+    TrainedPolicy,
     load_policy,
     resolve_model_path,
 )
@@ -72,7 +73,22 @@ def test_the_trained_noise_is_the_largest_of_the_training_groups():
     for name in ("full", "sensors"):
         policy = load_policy(name)
         top = policy.layout.scale("wheel_speed")  # the v0 range top [m/s]
+        assert policy.trained_noise == 0.03
         assert policy.trained_speed_noise == pytest.approx(0.03 * top)
+
+
+@pytest.mark.parametrize(
+    ("env_kwargs", "config", "expected"),
+    [
+        ({"sensor_noise": 0.02}, {}, 0.02),  # no hyperparams: the env's own noise
+        ({}, {"hyperparams": {"randomize": {"actuator_time_constant": [0.01]}}}, 0.0),
+        ({"sensor_noise": 0.01}, {"hyperparams": {"randomize": {"sensor_noise": [0.005]}}}, 0.01),
+    ],
+)
+def test_the_trained_noise_without_noise_groups(env_kwargs, config, expected):
+    policy = TrainedPolicy(None, None, {"v0": (10.0, 20.0), **env_kwargs}, Path("x"), config)
+    assert policy.trained_noise == expected
+    assert policy.trained_speed_noise == pytest.approx(expected * 20.0)
 
 
 @pytest.mark.parametrize("name", ["full", "sensors"])
@@ -124,3 +140,24 @@ def test_the_fail_safe_decides_per_env_and_per_stop():
     action, state = guard.predict(batch[::-1], state, episode_start=np.array([False, True]))
     assert state.reasons == ("", "")  # row 0 keeps its decision, row 1 re-decides (80 km/h)
     assert guard.fail_safe == ""
+
+
+def test_the_fail_safe_refuses_a_state_it_did_not_return():
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**policy.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    _, bare_state = policy.predict(obs, None, episode_start=True)
+    with pytest.raises(TypeError, match="pass back the FailSafeState"):
+        policy.for_env(env).predict(obs, bare_state)
+
+
+def test_more_noise_than_trained_on_any_channel_is_outside_the_training():
+    """Noise 0.04 with a v0 range top of 80 km/h: σ_v 0.89 m/s is below the trained 1.08 m/s,
+    but the accelerations' noise (0.04 of their fixed scales) is beyond the training's 0.03."""
+    policy = load_policy("sensors")
+    kwargs = {**policy.env_kwargs, "sensor_noise": 0.04, "v0": (60 / 3.6, 80 / 3.6)}
+    env = QuarterCarBrakeEnv(**kwargs)
+    guard = policy.for_env(env)
+    assert guard.speed_noise < policy.trained_speed_noise
+    actions, _, reason = _stop(env, guard, 70 / 3.6)
+    assert reason == UNTRAINED_NOISE_REASON and (actions == FULL_BRAKE).all()
