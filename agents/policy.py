@@ -198,7 +198,7 @@ class EstimatorState:
 
 
 #: Fail-safe reason of a stop whose wheel-speed noise the policy was not trained with.
-UNTRAINED_NOISE_REASON = "wheel-speed noise beyond the policy's training"
+UNTRAINED_NOISE_REASON = "sensor noise beyond the policy's training"
 
 
 class FailSafe:

@@ -140,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         names = comma_list(args.controllers)
         grid = parse_grid(args.surfaces, args.speeds, args.roads, args.episodes, args.seed)
         conditions = evaluation_conditions(args.sensor_noise, args.actuator_time_constant)
+        if args.no_fail_safe and not any(n.startswith("policy") for n in names):
+            raise ValueError(f"--no-fail-safe is for a policy; --controllers {args.controllers}")
         controllers = default_controllers(
             names,
             args.model,

@@ -85,7 +85,7 @@ def test_the_trained_noise_is_the_largest_of_the_training_groups():
         ({"sensor_noise": 0.01}, {"hyperparams": {"randomize": {"sensor_noise": [0.005]}}}, 0.01),
     ],
 )
-def test_the_trained_noise_without_noise_groups(env_kwargs, config, expected):
+def test_the_trained_noise_is_the_largest_of_env_and_groups(env_kwargs, config, expected):
     policy = TrainedPolicy(None, None, {"v0": (10.0, 20.0), **env_kwargs}, Path("x"), config)
     assert policy.trained_noise == expected
     assert policy.trained_speed_noise == pytest.approx(expected * 20.0)
@@ -147,6 +147,7 @@ def test_the_fail_safe_refuses_a_state_it_did_not_return():
     env = QuarterCarBrakeEnv(**policy.env_kwargs)
     obs, _ = env.reset(seed=0)
     _, bare_state = policy.predict(obs, None, episode_start=True)
+    assert bare_state is not None  # the stacked observations
     with pytest.raises(TypeError, match="pass back the FailSafeState"):
         policy.for_env(env).predict(obs, bare_state)
 
@@ -161,3 +162,22 @@ def test_more_noise_than_trained_on_any_channel_is_outside_the_training():
     assert guard.speed_noise < policy.trained_speed_noise
     actions, _, reason = _stop(env, guard, 70 / 3.6)
     assert reason == UNTRAINED_NOISE_REASON and (actions == FULL_BRAKE).all()
+
+
+@pytest.mark.parametrize("fail_safe", [True, False])
+def test_the_comparison_runs_the_policies_behind_the_fail_safe_unless_told(fail_safe):
+    from agents.comparison import default_controllers
+    from agents.policy import FailSafe
+
+    specs = default_controllers(["policy", "policy_sensors"], fail_safe=fail_safe)
+    for spec in specs:
+        env = QuarterCarBrakeEnv(**spec.env_kwargs)
+        assert isinstance(spec.make(env), FailSafe) == fail_safe
+
+
+def test_evaluate_refuses_no_fail_safe_without_a_policy(tmp_path, capsys):
+    from agents.cli.evaluate import main
+
+    code = main(["--controllers", "locked,rule_based", "--no-fail-safe", "--out", str(tmp_path)])
+    assert code == 2
+    assert "--no-fail-safe is for a policy" in capsys.readouterr().err
