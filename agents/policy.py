@@ -108,13 +108,14 @@ class TrainedPolicy:
         (its docstring); pass the ``state`` it returns back to it, as SB3's convention has it:
         a None ``state`` starts a stop. ``ValueError`` naming a channel the policy needs and
         ``env`` lacks."""
-        given = env.observation_layout
+        base = getattr(env, "unwrapped", env)  # gym.make's wrappers do not forward these
+        given = base.observation_layout
         predictor: Any = self
         if not self._is_training_layout(given):
             predictor = ChannelAdapter(self, self.layout, given)
         if not fail_safe:
             return predictor
-        noise = float(env.sensor_noise)
+        noise = float(base.sensor_noise)
         return FailSafe(predictor, given, noise, self.trained_noise, self.trained_speed_noise)
 
     def _is_training_layout(self, given: ObservationLayout) -> bool:
@@ -197,7 +198,7 @@ class EstimatorState:
     stack: np.ndarray | None = None
 
 
-#: Fail-safe reason of a stop whose wheel-speed noise the policy was not trained with.
+#: Fail-safe reason of a stop whose sensor noise the policy was not trained with.
 UNTRAINED_NOISE_REASON = "sensor noise beyond the policy's training"
 
 

@@ -181,3 +181,16 @@ def test_evaluate_refuses_no_fail_safe_without_a_policy(tmp_path, capsys):
     code = main(["--controllers", "locked,rule_based", "--no-fail-safe", "--out", str(tmp_path)])
     assert code == 2
     assert "--no-fail-safe is for a policy" in capsys.readouterr().err
+
+
+def test_the_policy_runs_on_an_env_from_gymnasium_make():
+    import gymnasium as gym
+
+    import qcar_gym
+
+    policy = load_policy("sensors")
+    env = gym.make(qcar_gym.ENV_ID, **policy.env_kwargs)
+    guard = policy.for_env(env)
+    assert guard.speed_noise == pytest.approx(0.01 * policy.layout.scale("wheel_speed"))
+    actions, info, reason = _stop(env, guard, 80 / 3.6)
+    assert reason == "" and info["stopping_distance"] > 0 and (actions < 1.0).any()
