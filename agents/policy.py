@@ -64,6 +64,8 @@ class TrainedPolicy:
         frame_stack: int = 1,
         speed_estimate: bool = False,
     ):
+        from agents.experiment.randomization import Randomization
+
         self.model = model
         self.normalizer = normalizer
         self.env_kwargs = env_kwargs
@@ -72,6 +74,11 @@ class TrainedPolicy:
         self.frame_stack = frame_stack
         #: Whether the policy reads the speed estimates (:mod:`agents.estimation`) too.
         self.speed_estimate = speed_estimate
+        #: The training's car groups of sensor noise, lag and road (its hyperparams'
+        #: ``randomize``; None: one configuration). ``ValueError`` for a malformed entry.
+        self.randomization = Randomization.from_entry(
+            (config.get("hyperparams") or {}).get("randomize")
+        )
 
     @functools.cached_property
     def layout(self) -> ObservationLayout:
@@ -82,13 +89,9 @@ class TrainedPolicy:
     def trained_noise(self) -> float:
         """The largest ``sensor_noise`` [-] (in observation units) the policy was trained
         with: of its env or of its ``randomize`` groups."""
-        from agents.experiment.randomization import Randomization
-
         noises = [float(self.env_kwargs.get("sensor_noise", 0.0))]
-        hyperparams = self.config.get("hyperparams") or {}
-        randomize = Randomization.from_entry(hyperparams.get("randomize"))
-        if randomize is not None:
-            noises += [float(v) for v in randomize.values.get("sensor_noise", ())]
+        if self.randomization is not None:
+            noises += [float(v) for v in self.randomization.values.get("sensor_noise", ())]
         return max(noises)
 
     @property
@@ -180,8 +183,8 @@ class TrainedPolicy:
             starts = np.asarray(episode_start, dtype=bool).reshape(-1)
             if obs.ndim == 1 and starts.any():
                 state[:] = 0.0
-            elif obs.ndim > 1:
-                state[starts] = 0.0
+            elif obs.ndim > 1:  # one flag for the batch, or one per row
+                state[np.broadcast_to(starts, obs.shape[:1])] = 0.0
         state[..., -width:] = obs
         return state
 
@@ -437,6 +440,7 @@ class RunSettings:
     def from_config(cls, config: dict[str, Any], config_file: Path) -> RunSettings:
         """:class:`PolicyLoadError` naming ``config_file`` for an unknown algo or bad entry."""
         from agents.estimation import wants_estimates, widened_space
+        from agents.experiment.randomization import Randomization
         from agents.training import (
             ALGORITHMS,
             frame_stack,
@@ -456,6 +460,7 @@ class RunSettings:
             arguments = model_arguments(algo, hyperparams)
             normalized = normalize_arguments(hyperparams) is not None
             estimates = wants_estimates(hyperparams)
+            Randomization.from_entry(hyperparams.get("randomize"))  # the noise the policy knows
         except (TypeError, ValueError, KeyError) as error:
             raise PolicyLoadError(f"run config {str(config_file)!r} is invalid: {error}") from None
         frames = frame_stack(hyperparams)

@@ -194,3 +194,36 @@ def test_the_policy_runs_on_an_env_from_gymnasium_make():
     assert guard.speed_noise == pytest.approx(0.01 * policy.layout.scale("wheel_speed"))
     actions, info, reason = _stop(env, guard, 80 / 3.6)
     assert reason == "" and info["stopping_distance"] > 0 and (actions < 1.0).any()
+
+
+def test_a_malformed_randomize_entry_is_refused_at_load(tmp_path):
+    """The fail-safe reads the training noise from ``randomize``: a bad entry fails the load,
+    naming the file, not the first ``for_env``."""
+    import json
+    import shutil
+
+    run = Path(
+        shutil.copytree(PRETRAINED_DIR, tmp_path / "run", ignore=shutil.ignore_patterns("sensors"))
+    )
+    config = json.loads((run / "config.json").read_text())
+    config["hyperparams"]["randomize"] = {"sensor_noise": "0.03"}
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(PolicyLoadError, match=r"config\.json' is invalid: randomize: sensor_noise"):
+        load_policy(run)
+
+
+def test_a_batch_with_one_episode_start_flag_restarts_every_row():
+    """A stacking policy given a batch and one ``episode_start`` flag for all of it (as a
+    one-env caller passes it) starts every row's stack anew, as a None ``state`` does."""
+    policy = load_policy("full")
+    assert policy.frame_stack > 1
+    env = QuarterCarBrakeEnv(**policy.env_kwargs)
+    rows = np.stack([env.reset(seed=s)[0] for s in range(3)])
+    _, state = policy.predict(rows, None)
+    _, state = policy.predict(rows * 0.5, state, episode_start=False)
+    fresh, fresh_state = policy.predict(rows, None)
+    restarted, restarted_state = policy.predict(rows, state, episode_start=True)
+    np.testing.assert_array_equal(restarted, fresh)
+    np.testing.assert_array_equal(restarted_state, fresh_state)
+    _, kept = policy.predict(rows, state, episode_start=np.zeros(3, dtype=bool))
+    assert not np.array_equal(kept, fresh_state)  # without a start the stack rolls on
