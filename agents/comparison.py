@@ -43,7 +43,9 @@ def policy_controller(
     Its label names its algorithm and, for the production sensors, the observation ("PPO
     policy", "PPO policy (sensors)", ...). ``trust`` loads old-format (pickled) files, which
     executes code from them (:func:`agents.load_policy`). Each env gets the policy behind its
-    fail-safe (:class:`agents.policy.FailSafe`), without it for ``fail_safe=False``. Raises
+    fail-safe (:class:`agents.policy.FailSafe`), without it for ``fail_safe=False`` (then its
+    label says "without fail-safe"); ``details`` (``summary.json``) record the model file and
+    ``fail_safe``. Raises
     :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """
     from agents.policy import load_policy  # the training stack, only when a policy is asked for
@@ -52,8 +54,11 @@ def policy_controller(
     label = f"{policy.config.get('algo', 'ppo').upper()} policy"
     if policy.env_kwargs.get("observation") == "sensors":
         label += " (sensors)"
+    if not fail_safe:
+        label += " without fail-safe"
     make = functools.partial(policy.for_env, fail_safe=fail_safe)
-    return ControllerSpec(name, label, dict(policy.env_kwargs), make, color)
+    details = {"model": str(policy.path), "fail_safe": fail_safe}
+    return ControllerSpec(name, label, dict(policy.env_kwargs), make, color, details)
 
 
 BASELINES = {

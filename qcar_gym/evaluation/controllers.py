@@ -8,7 +8,7 @@ e.g. from :func:`agents.comparison.default_controllers`.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any, Protocol
 
@@ -41,6 +41,8 @@ class ControllerSpec:
         make: ``make(env)`` returns the :class:`Predictor` that drives ``env``; it is called once
             per stop with a fresh env.
         color: its matplotlib colour in the plots; None: ``"C<i>"``, i its place in the list.
+        details: what else ``summary.json`` records of it under ``"controllers"`` (JSON values,
+            e.g. a policy's model file and whether its fail-safe was on; stored read-only).
     """
 
     name: str
@@ -48,19 +50,31 @@ class ControllerSpec:
     env_kwargs: Mapping[str, Any]
     make: Callable[[QuarterCarBrakeEnv], Predictor]
     color: str | None = None
+    details: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for field in ("name", "label"):
-            value = getattr(self, field)
+        for attribute in ("name", "label"):
+            value = getattr(self, attribute)
             if not isinstance(value, str) or not value:
-                raise ValueError(f"ControllerSpec {field} = {value!r} must be a non-empty string")
+                raise ValueError(
+                    f"ControllerSpec {attribute} = {value!r} must be a non-empty string"
+                )
         if not isinstance(self.env_kwargs, Mapping):
             raise ValueError(
                 f"ControllerSpec {self.name!r}: env_kwargs = {self.env_kwargs!r} must be a mapping"
             )
         if not callable(self.make):
             raise ValueError(f"ControllerSpec {self.name!r}: make = {self.make!r} is not callable")
+        if not isinstance(self.details, Mapping):
+            raise ValueError(
+                f"ControllerSpec {self.name!r}: details = {self.details!r} must be a mapping"
+            )
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
+        object.__setattr__(self, "details", MappingProxyType(dict(self.details)))
+
+    def record(self) -> dict[str, Any]:
+        """What ``summary.json`` records of this controller: label, env arguments, details."""
+        return {"label": self.label, "env_kwargs": dict(self.env_kwargs), **self.details}
 
     def under(self, conditions: Mapping[str, Any]) -> ControllerSpec:
         """This controller with ``conditions`` (env arguments such as ``sensor_noise`` or

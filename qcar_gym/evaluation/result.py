@@ -21,7 +21,8 @@ OUTPUT_FILES = (*report.TABLE_FILES, *PLOT_FILES)
 OUTPUT_DESCRIPTIONS = {
     "episodes.csv": "one row per stop: controller, grid cell, seed and its metrics",
     "summary.csv": "means per surface and controller (d/d_ideal, distance, ε, slip error, ...)",
-    "summary.json": "the grid, episodes, seed, model, conditions, the summary rows, the "
+    "summary.json": "the grid, episodes, seed, model, conditions, the controllers (label, env "
+    "arguments, a policy's model and fail-safe), the summary rows, the "
     "statistics (mean and IQM of d/d_ideal with 95 % bootstrap CIs, cells won) and robustness",
     "summary.md": "the summary, the statistics and the robustness table in Markdown",
     "r13h.json": "adhesion utilisation ε per surface and the μ-jump tests per controller",

@@ -173,6 +173,9 @@ def test_the_comparison_runs_the_policies_behind_the_fail_safe_unless_told(fail_
     for spec in specs:
         env = QuarterCarBrakeEnv(**spec.env_kwargs)
         assert isinstance(spec.make(env), FailSafe) == fail_safe
+        record = spec.record()  # what summary.json keeps of it
+        assert record["fail_safe"] is fail_safe and record["model"].endswith("model.zip")
+        assert spec.label.endswith("without fail-safe") != fail_safe
 
 
 def test_evaluate_refuses_no_fail_safe_without_a_policy(tmp_path, capsys):

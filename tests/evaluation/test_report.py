@@ -50,10 +50,17 @@ def test_summary_json_records_the_grid_the_model_and_the_means(written, tiny_res
         "seed",
         "model",
         "conditions",
+        "controllers",
         "summary",
         "statistics",
         "robustness",
     ]
+    assert list(document["controllers"]) == ["locked", "oracle"]
+    for spec in tiny_result.controllers:
+        assert document["controllers"][spec.name] == {
+            "label": spec.label,
+            "env_kwargs": json.loads(json.dumps(dict(spec.env_kwargs))),
+        }
     assert document["grid"] == {
         "controllers": ["locked", "oracle"],
         "surfaces": ["dry"],
