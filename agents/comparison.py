@@ -13,7 +13,8 @@ name                    label             runs on
 ======================  ================  ====================================================
 
 ``default_controllers(["policy", "oracle"], model_path)`` builds the list for
-:func:`qcar_gym.evaluation.evaluate`.
+:func:`qcar_gym.evaluation.evaluate`. The policies run behind their fail-safe; with
+``fail_safe=False`` their labels end in "without fail-safe".
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ def policy_controller(
     policy", "PPO policy (sensors)", ...). ``trust`` loads old-format (pickled) files, which
     executes code from them (:func:`agents.load_policy`). Each env gets the policy behind its
     fail-safe (:class:`agents.policy.FailSafe`), without it for ``fail_safe=False`` (then its
-    label says "without fail-safe"); ``details`` (``summary.json``) record the model file and
-    ``fail_safe``. Raises
+    label says "without fail-safe"); its ``details`` (``summary.json``) record the model file it
+    loaded (``model_file``, the resolved path, also for a shipped policy) and ``fail_safe``. Raises
     :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """
     from agents.policy import load_policy  # the training stack, only when a policy is asked for
@@ -57,7 +58,7 @@ def policy_controller(
     if not fail_safe:
         label += " without fail-safe"
     make = functools.partial(policy.for_env, fail_safe=fail_safe)
-    details = {"model": str(policy.path), "fail_safe": fail_safe}
+    details = {"model_file": str(policy.path), "fail_safe": fail_safe}
     return ControllerSpec(name, label, dict(policy.env_kwargs), make, color, details)
 
 

@@ -167,9 +167,7 @@ class TrainedPolicy:
             state, starts = EstimatorState(estimates), np.ones(len(rows), dtype=bool)
         else:
             state = EstimatorState(state.estimates.copy(), state.stack)  # the caller's is kept
-            starts = np.zeros(len(rows), dtype=bool)
-            if episode_start is not None:
-                starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            starts = _start_flags(episode_start, len(rows))
         wide = state.estimates.append(rows, starts)
         return wide.reshape(*obs.shape[:-1], wide.shape[-1]), state
 
@@ -179,17 +177,33 @@ class TrainedPolicy:
             state = np.zeros((*obs.shape[:-1], width * self.frame_stack), dtype=np.float32)
         else:
             state = np.roll(state, -width, axis=-1)
-        if episode_start is not None:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if obs.ndim == 1 and starts.any():
+        starts = _start_flags(episode_start, 1 if obs.ndim == 1 else obs.shape[0])
+        if obs.ndim == 1:
+            if starts[0]:
                 state[:] = 0.0
-            elif obs.ndim > 1:  # one flag for the batch, or one per row
-                state[np.broadcast_to(starts, obs.shape[:1])] = 0.0
+        else:
+            state[starts] = 0.0
         state[..., -width:] = obs
         return state
 
     def __repr__(self) -> str:
         return f"TrainedPolicy({str(self.path)!r}, algo={self.config.get('algo')!r})"
+
+
+def _start_flags(episode_start: Any, rows: int) -> np.ndarray:
+    """SB3's ``episode_start`` as one bool per observation row: None is no start, one flag
+    (a bool or an array of one) holds for every row; ``ValueError`` for another count."""
+    if episode_start is None:
+        return np.zeros(rows, dtype=bool)
+    flags = np.asarray(episode_start, dtype=bool).reshape(-1)
+    if flags.size == 1:
+        return np.full(rows, bool(flags[0]))
+    if flags.size != rows:
+        raise ValueError(
+            f"episode_start of shape {np.shape(episode_start)} for {rows} observation row(s): "
+            "give one flag, or one per row"
+        )
+    return flags
 
 
 @dataclass
@@ -281,9 +295,7 @@ class FailSafe:
         starts = np.ones(len(rows), dtype=bool)
         if state is not None and len(state.reasons) == len(rows):
             inner, reasons = state.inner, list(state.reasons)
-            starts = np.zeros(len(rows), dtype=bool)
-            if episode_start is not None:
-                starts = np.broadcast_to(np.asarray(episode_start, dtype=bool), starts.shape)
+            starts = _start_flags(episode_start, len(rows))
         for i in np.flatnonzero(starts):
             reasons[i] = self.reason(float(rows[i, self._wheel]) * self._wheel_scale)
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)

@@ -30,6 +30,23 @@ class Predictor(Protocol):
     ) -> tuple[np.ndarray, Any]: ...
 
 
+#: The keys :meth:`ControllerSpec.record` writes besides the details.
+_RECORDED = ("label", "env_kwargs")
+
+
+def _json_value(value: Any) -> Any:
+    """``value`` as what JSON can hold: mappings and sequences element by element."""
+    if isinstance(value, Mapping):
+        return {str(key): _json_value(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_value(item) for item in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return repr(value)
+
+
 @dataclass(frozen=True)
 class ControllerSpec:
     """One controller of an evaluation.
@@ -41,8 +58,9 @@ class ControllerSpec:
         make: ``make(env)`` returns the :class:`Predictor` that drives ``env``; it is called once
             per stop with a fresh env.
         color: its matplotlib colour in the plots; None: ``"C<i>"``, i its place in the list.
-        details: what else ``summary.json`` records of it under ``"controllers"`` (JSON values,
-            e.g. a policy's model file and whether its fail-safe was on; stored read-only).
+        details: what else ``summary.json`` records of it under ``"controllers"``, beside its
+            label and env arguments (e.g. a policy's model file and whether its fail-safe was
+            on; stored read-only; values JSON cannot hold are recorded as their ``repr``).
     """
 
     name: str
@@ -65,16 +83,20 @@ class ControllerSpec:
             )
         if not callable(self.make):
             raise ValueError(f"ControllerSpec {self.name!r}: make = {self.make!r} is not callable")
-        if not isinstance(self.details, Mapping):
+        if not isinstance(self.details, Mapping) or set(self.details) & set(_RECORDED):
             raise ValueError(
-                f"ControllerSpec {self.name!r}: details = {self.details!r} must be a mapping"
+                f"ControllerSpec {self.name!r}: details = {self.details!r} must be a mapping "
+                f"without the keys {list(_RECORDED)}"
             )
         object.__setattr__(self, "env_kwargs", MappingProxyType(dict(self.env_kwargs)))
         object.__setattr__(self, "details", MappingProxyType(dict(self.details)))
 
     def record(self) -> dict[str, Any]:
-        """What ``summary.json`` records of this controller: label, env arguments, details."""
-        return {"label": self.label, "env_kwargs": dict(self.env_kwargs), **self.details}
+        """What ``summary.json`` records of this controller: its label, env arguments and
+        details, as JSON values (mappings as objects, sequences as lists, NumPy scalars as
+        numbers, anything else as its ``repr``)."""
+        recorded = {"label": self.label, "env_kwargs": self.env_kwargs, **self.details}
+        return {key: _json_value(value) for key, value in recorded.items()}
 
     def under(self, conditions: Mapping[str, Any]) -> ControllerSpec:
         """This controller with ``conditions`` (env arguments such as ``sensor_noise`` or

@@ -1,9 +1,9 @@
 """The result tables: in the terminal, as Markdown, CSV and JSON.
 
 Files (all written atomically): ``episodes.csv`` (one row per stop), ``summary.csv``,
-``summary.json`` (``grid``, ``episodes``, ``seed``, ``model``, ``conditions``, ``controllers``:
-each one's label, env arguments and details such as a policy's fail-safe, and ``summary``,
-``statistics``, ``robustness``) and ``summary.md``
+``summary.json`` (``grid``, ``episodes``, ``seed``, ``model``, ``conditions``, ``controllers``
+(each one's label, env arguments and details, such as a policy's model file and fail-safe),
+``summary``, ``statistics`` and ``robustness``) and ``summary.md``
 (means per surface and controller), and ``r13h.json`` (ε per surface and the μ-jump tests per
 controller).
 """

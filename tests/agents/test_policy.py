@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -173,8 +174,9 @@ def test_the_comparison_runs_the_policies_behind_the_fail_safe_unless_told(fail_
     for spec in specs:
         env = QuarterCarBrakeEnv(**spec.env_kwargs)
         assert isinstance(spec.make(env), FailSafe) == fail_safe
-        record = spec.record()  # what summary.json keeps of it
-        assert record["fail_safe"] is fail_safe and record["model"].endswith("model.zip")
+        record = json.loads(json.dumps(spec.record()))  # what summary.json keeps of it
+        assert record["fail_safe"] is fail_safe and record["model_file"].endswith("model.zip")
+        assert record["env_kwargs"]["control_period"] == 0.004
         assert spec.label.endswith("without fail-safe") != fail_safe
 
 
@@ -202,7 +204,6 @@ def test_the_policy_runs_on_an_env_from_gymnasium_make():
 def test_a_malformed_randomize_entry_is_refused_at_load(tmp_path):
     """The fail-safe reads the training noise from ``randomize``: a bad entry fails the load,
     naming the file, not the first ``for_env``."""
-    import json
     import shutil
 
     run = Path(
@@ -230,3 +231,8 @@ def test_a_batch_with_one_episode_start_flag_restarts_every_row():
     np.testing.assert_array_equal(restarted_state, fresh_state)
     _, kept = policy.predict(rows, state, episode_start=np.zeros(3, dtype=bool))
     assert not np.array_equal(kept, fresh_state)  # without a start the stack rolls on
+    _, mixed = policy.predict(rows, state, episode_start=np.array([True, False, True]))
+    np.testing.assert_array_equal(mixed[[0, 2]], fresh_state[[0, 2]])
+    np.testing.assert_array_equal(mixed[1], kept[1])
+    with pytest.raises(ValueError, match=r"episode_start of shape \(2,\) for 3 observation"):
+        policy.predict(rows, state, episode_start=[True, False])

@@ -17,6 +17,8 @@ from qcar_gym.evaluation import ControllerSpec, EvaluationGrid, evaluate
         ({"label": None}, "label = None must be a non-empty string"),
         ({"env_kwargs": [("observation", "sensors")]}, "env_kwargs = .* must be a mapping"),
         ({"make": "LockedWheel"}, "make = 'LockedWheel' is not callable"),
+        ({"details": ["fail_safe"]}, r"details = \['fail_safe'\] must be a mapping"),
+        ({"details": {"label": "x"}}, r"without the keys \['label', 'env_kwargs'\]"),
     ],
 )
 def test_a_bad_spec_raises_a_value_error(changes, message):
@@ -33,6 +35,29 @@ def test_env_kwargs_are_a_read_only_copy():
     with pytest.raises(TypeError):
         spec.env_kwargs["observation"] = "full"  # type: ignore[index]
     assert spec.make_env().observation_mode == "sensors"
+
+
+def test_details_are_read_only_kept_under_conditions_and_recorded_as_json():
+    import json
+
+    import numpy as np
+
+    from qcar_gym.model.parameters import QuarterCarParameters
+
+    details = {"fail_safe": np.bool_(True), "groups": (np.float32(0.5), {"lag": 0.01})}
+    spec = ControllerSpec("abs", "ABS", {"v0": (10.0, 20.0)}, RuleBasedABS, details=details)
+    details["fail_safe"] = False
+    with pytest.raises(TypeError):
+        spec.details["fail_safe"] = False  # type: ignore[index]
+    under = spec.under({"sensor_noise": np.float64(0.01), "params": QuarterCarParameters()})
+    assert under.details == spec.details
+    record = under.record()
+    assert json.loads(json.dumps(record)) == record  # JSON holds it as it is
+    assert record["label"] == "ABS" and record["fail_safe"] is True
+    assert record["groups"] == [0.5, {"lag": 0.01}]
+    assert record["env_kwargs"]["v0"] == [10.0, 20.0]
+    assert record["env_kwargs"]["sensor_noise"] == 0.01
+    assert record["env_kwargs"]["params"].startswith("QuarterCarParameters(")
 
 
 @pytest.mark.parametrize(
