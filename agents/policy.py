@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from agents.baselines import FULL_BRAKE, start_fail_safe_reason
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
-from qcar_gym.envs.setup import EnvSetup
+from qcar_gym.envs.setup import EnvSetup, action_of, command_of
 from qcar_gym.envs.spec import ACTUATOR_CHANNEL, ObservationLayout
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -81,9 +82,20 @@ class TrainedPolicy:
         )
 
     @functools.cached_property
+    def setup(self) -> EnvSetup:
+        """The env arguments the policy was trained with, validated (its ``env_kwargs``)."""
+        return EnvSetup.from_kwargs(**self.env_kwargs)
+
+    @property
     def layout(self) -> ObservationLayout:
         """The observation the policy was trained on (channels and scales)."""
-        return EnvSetup.from_kwargs(**self.env_kwargs).layout
+        return self.setup.layout
+
+    @property
+    def nominal_actuator_time(self) -> float:
+        """τ_n [s]: the actuator time constant of the policy's env arguments (0: ideal), the
+        one :class:`CommandLag` matches on a faster actuator."""
+        return float(self.setup.arguments["actuator_time_constant"])
 
     @functools.cached_property
     def trained_noise(self) -> float:
@@ -100,22 +112,35 @@ class TrainedPolicy:
         :attr:`trained_noise` times its wheel-speed channel's scale (its v0 range top)."""
         return self.trained_noise * self.layout.scale("wheel_speed")
 
-    def for_env(self, env: Any, fail_safe: bool = True) -> Any:
+    def for_env(self, env: Any, fail_safe: bool = True, match_actuator: bool = True) -> Any:
         """A predictor of this policy for ``env``.
 
-        Without ``fail_safe``: itself when ``env``'s observation is the training one, else a
-        :class:`ChannelAdapter` that picks the training channels by name (and rescales them),
-        e.g. for an env with an actuator lag the policy was not trained with. With it (the
-        default) that predictor behind a :class:`FailSafe`, which brakes fully through the
-        stops that a production ABS would not cycle or that lie outside the policy's training
-        (its docstring); pass the ``state`` it returns back to it, as SB3's convention has it:
-        a None ``state`` starts a stop. ``ValueError`` naming a channel the policy needs and
-        ``env`` lacks."""
+        Built in three layers, each only where it is needed:
+
+        1. a :class:`ChannelAdapter` when ``env``'s observation is not the training one: it
+           picks the training channels by name (and rescales them), e.g. for an env with an
+           actuator lag the policy was not trained with;
+        2. with ``match_actuator`` (the default), a :class:`CommandLag` when ``env``'s actuator
+           is faster than the policy's nominal one (:attr:`nominal_actuator_time` τ_n > the
+           env's τ_a): its commands pass a first-order lag of τ_n − τ_a, so that the lag and
+           the env's actuator in series respond as the actuator it was trained for;
+        3. with ``fail_safe`` (the default), a :class:`FailSafe` in front, which brakes fully
+           through the stops that a production ABS would not cycle or that lie outside the
+           policy's training (its docstring).
+
+        Without any of them it is the policy itself. Pass the ``state`` the predictor returns
+        back to it, as SB3's convention has it: a None ``state`` starts a stop. ``ValueError``
+        naming a channel the policy needs and ``env`` lacks."""
         base = getattr(env, "unwrapped", env)  # gym.make's wrappers do not forward these
         given = base.observation_layout
         predictor: Any = self
         if not self._is_training_layout(given):
             predictor = ChannelAdapter(self, self.layout, given)
+        lag = self.nominal_actuator_time - float(base.actuator_time_constant)
+        if match_actuator and lag > 0.0:
+            predictor = CommandLag(
+                predictor, lag, float(base.control_period), base.setup.action_mapping
+            )
         if not fail_safe:
             return predictor
         noise = float(base.sensor_noise)
@@ -237,7 +262,7 @@ class FailSafe:
       (:attr:`TrainedPolicy.trained_noise`): a learned controller is not trusted outside its
       training (``UNTRAINED_NOISE_REASON``).
 
-    Otherwise the actions are the policy's, bit for bit: it runs on every observation (so that
+    Otherwise the actions are the predictor's, bit for bit: it runs on every observation (so that
     its state is the one it has without the fail-safe) and its action is returned as it is.
     Takes one env's observations or a batch (one decision per row). Its ``state`` is a
     :class:`FailSafeState`, the policy's own and the decisions; pass it back at every step: a
@@ -245,7 +270,8 @@ class FailSafe:
     ``episode_start`` in its rows.
 
     Args:
-        predictor: the policy (or its :class:`ChannelAdapter`) for this env.
+        predictor: the policy for this env (or the layers :meth:`TrainedPolicy.for_env` puts
+            in front of it: :class:`ChannelAdapter`, :class:`CommandLag`).
         layout: the env's observation layout.
         sensor_noise: the env's ``sensor_noise`` [-].
         trained_noise, trained_speed_noise: the largest the policy was trained with [-], [m/s].
@@ -314,6 +340,78 @@ class FailSafeState:
 
     inner: Any
     reasons: tuple[str, ...]
+
+
+class CommandLag:
+    """A policy's predictor in front of an actuator faster than the one it was trained for.
+
+    Each brake command c = T_B^mx / T_max of the predictor's action (through the env's action
+    mapping, :func:`~qcar_gym.envs.setup.command_of`) passes a first-order lag of time constant
+    τ [s] at the control period h [s],
+
+        c_f,k = c_f,k-1 + (c_k − c_f,k-1) (1 − exp(−h/τ)),   c_f = 0 at the start of a stop,
+
+    and the action of c_f is returned (:func:`~qcar_gym.envs.setup.action_of`).
+    :meth:`TrainedPolicy.for_env` sets τ = τ_n − τ_a, the policy's nominal actuator time
+    constant minus the env's: first-order lags in series add their time constants (to first
+    order in s), so what reaches the brake responds about as the nominal actuator would. A
+    policy trained on a hydraulic actuator otherwise meets an ideal one with commands tuned
+    for a lag: the shipped sensors policy (τ_n 10 ms) then changes its torque by 680 Nm per
+    4 ms period on average (dry, 100 km/h, no noise; 182 Nm through this lag). The actuator
+    channel the policy reads stays the env's (with an ideal actuator, the last command: c_f).
+    Takes one env's observations or a batch; its ``state`` is a :class:`CommandLagState`.
+
+    Args:
+        predictor: the policy (or its :class:`ChannelAdapter`) for this env.
+        time_constant: τ [s], > 0 (finite).
+        control_period: h [s], the env's, > 0.
+        mapping: the env's action mapping (``"linear"`` or ``"log"``).
+    """
+
+    def __init__(
+        self, predictor: Any, time_constant: float, control_period: float, mapping: str
+    ) -> None:
+        if not (0.0 < time_constant < math.inf and 0.0 < control_period < math.inf):
+            raise ValueError(
+                f"time_constant = {time_constant!r} s and control_period = {control_period!r} s "
+                "must both be finite and > 0"
+            )
+        self.predictor = predictor
+        self.time_constant = float(time_constant)
+        self.mapping = mapping
+        #: 1 − exp(−h/τ): the share of the command's change that passes in one period.
+        self.gain = -math.expm1(-float(control_period) / self.time_constant)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's ``predict``: the predictor's action through the lag, and the
+        :class:`CommandLagState`."""
+        if state is not None and not isinstance(state, CommandLagState):
+            raise TypeError(
+                f"state of type {type(state).__name__}: pass back the CommandLagState that this "
+                "predictor returned (or None at the start of a stop)"
+            )
+        rows = np.atleast_1d(np.asarray(obs, dtype=np.float32))
+        rows = rows.reshape(-1, rows.shape[-1])
+        if state is None or len(state.command) != len(rows):
+            inner, lagged = None, np.zeros(len(rows))
+        else:
+            inner, lagged = state.inner, state.command.copy()  # the caller's is kept
+            lagged[_start_flags(episode_start, len(rows))] = 0.0
+        action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
+        action = np.asarray(action, dtype=np.float32)
+        u = np.clip(0.5 * (action.reshape(len(rows)).astype(np.float64) + 1.0), 0.0, 1.0)
+        lagged += (command_of(u, self.mapping) - lagged) * self.gain
+        lagged_action = action_of(lagged, self.mapping).astype(np.float32)
+        return lagged_action.reshape(action.shape), CommandLagState(inner, lagged)
+
+
+@dataclass(frozen=True)
+class CommandLagState:
+    """The ``state`` of a :class:`CommandLag`: the predictor's own ``state`` and, per env, the
+    lagged command c_f [-] last returned."""
+
+    inner: Any
+    command: np.ndarray
 
 
 class ChannelAdapter:

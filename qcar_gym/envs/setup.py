@@ -298,9 +298,15 @@ def command_of(u: Any, mapping: str) -> Any:
     return np.expm1(np.log1p(LOG_MAPPING_SPAN) * u) / LOG_MAPPING_SPAN
 
 
-def action_of(command: float, mapping: str = "linear") -> float:
+def action_of(command: Any, mapping: str = "linear") -> Any:
     """The action a ∈ [-1, 1] whose brake command is ``command`` ∈ [0, 1] (clipped into it):
-    the inverse of :func:`command_of`, for controllers that compute a torque."""
+    the inverse of :func:`command_of`, for controllers that compute a torque. A float gives a
+    float; an array gives a float64 array of its shape."""
+    if np.ndim(command) > 0:
+        cs = np.clip(np.asarray(command, dtype=np.float64), 0.0, 1.0)
+        if mapping != "linear":
+            cs = np.log1p(LOG_MAPPING_SPAN * cs) / math.log1p(LOG_MAPPING_SPAN)
+        return 2.0 * cs - 1.0
     c = min(max(float(command), 0.0), 1.0)
     u = (
         c

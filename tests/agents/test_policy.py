@@ -14,12 +14,17 @@ from agents.policy import (
     PRETRAINED,
     PRETRAINED_DIR,
     UNTRAINED_NOISE_REASON,
+    ChannelAdapter,
+    CommandLag,
+    CommandLagState,
+    FailSafe,
     PolicyLoadError,
     TrainedPolicy,
     load_policy,
     resolve_model_path,
 )
 from qcar_gym.envs import QuarterCarBrakeEnv
+from qcar_gym.envs.setup import action_of, command_of
 
 
 def test_names_select_the_shipped_policies_and_paths_stay_paths(tmp_path, monkeypatch):
@@ -236,3 +241,107 @@ def test_a_batch_with_one_episode_start_flag_restarts_every_row():
     np.testing.assert_array_equal(mixed[1], kept[1])
     with pytest.raises(ValueError, match=r"episode_start of shape \(2,\) for 3 observation"):
         policy.predict(rows, state, episode_start=[True, False])
+
+
+class _FullBrakeEveryRow:
+    """A predictor that asks for T_max in every row (and counts its calls as its state)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        shape = (1,) if np.ndim(obs) == 1 else (len(obs), 1)
+        return np.ones(shape, dtype=np.float32), (state or 0) + 1
+
+
+@pytest.mark.parametrize("mapping", ["linear", "log"])
+def test_the_command_lag_is_a_first_order_lag_of_the_command_per_row(mapping):
+    """c_f,k = 1 − (1 − g)^k for a step to full braking, g = 1 − exp(−h/τ); a row's episode
+    start brings its lag back to 0, the other row's goes on; the inner state is passed on."""
+    lag = CommandLag(_FullBrakeEveryRow(), 0.01, 0.004, mapping)
+    g = 1.0 - np.exp(-0.4)
+    assert lag.gain == pytest.approx(g, rel=1e-15)
+    obs = np.zeros((2, 3), dtype=np.float32)
+    state, commands = None, []
+    for k in range(4):
+        start = np.array([k == 0, k == 2])
+        action, state = lag.predict(obs, state, episode_start=start)
+        assert action.shape == (2, 1) and action.dtype == np.float32
+        assert isinstance(state, CommandLagState) and state.inner == k + 1
+        u = np.clip(0.5 * (action[:, 0].astype(np.float64) + 1.0), 0.0, 1.0)
+        commands.append(command_of(u, mapping))
+    commands = np.array(commands)
+    np.testing.assert_allclose(commands[:, 0], 1.0 - (1.0 - g) ** np.arange(1, 5), rtol=1e-6)
+    restarted = [g, 1 - (1 - g) ** 2, g, 1 - (1 - g) ** 2]  # row 1 starts again at k = 2
+    np.testing.assert_allclose(commands[:, 1], restarted, rtol=1e-6)
+    np.testing.assert_allclose(state.command, commands[-1], rtol=1e-6)
+    one, one_state = lag.predict(np.zeros(3, dtype=np.float32))  # one env: its shape kept
+    assert one.shape == (1,) and one_state.command.shape == (1,)
+
+
+def test_the_command_lag_refuses_a_bad_time_or_state():
+    for tau in (0.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match=r"time_constant = .* s and control_period"):
+            CommandLag(_FullBrakeEveryRow(), tau, 0.004, "log")
+    lag = CommandLag(_FullBrakeEveryRow(), 0.01, 0.004, "log")
+    with pytest.raises(TypeError, match="pass back the CommandLagState"):
+        lag.predict(np.zeros(3, dtype=np.float32), state=3)
+
+
+def test_action_of_takes_arrays_as_it_takes_floats():
+    commands = np.array([0.0, 0.01, 0.3, 1.0, 1.5])
+    for mapping in ("linear", "log"):
+        arrays = action_of(commands, mapping)
+        assert arrays.shape == commands.shape
+        np.testing.assert_array_equal(arrays, [action_of(float(c), mapping) for c in commands])
+
+
+def _layers(predictor):
+    """The predictor's layers from the outside in (FailSafe, CommandLag, ChannelAdapter, ...)."""
+    chain = [predictor]
+    while isinstance(chain[-1], (FailSafe, CommandLag, ChannelAdapter)):
+        layer = chain[-1]
+        chain.append(layer.policy if isinstance(layer, ChannelAdapter) else layer.predictor)
+    return chain
+
+
+@pytest.mark.parametrize(
+    ("name", "env_lag", "expected"),
+    [
+        ("sensors", 0.0, 0.01),  # an ideal actuator: all of the nominal 10 ms
+        ("sensors", 0.002, 0.008),
+        ("sensors", 0.01, None),  # its nominal actuator
+        ("sensors", 0.03, None),  # slower: nothing to match
+        ("full", 0.0, 0.002),
+        ("full", 0.002, None),
+    ],
+)
+def test_for_env_matches_only_an_actuator_faster_than_the_nominal_one(name, env_lag, expected):
+    policy = load_policy(name)
+    env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "actuator_time_constant": env_lag})
+    layers = _layers(policy.for_env(env))
+    assert isinstance(layers[0], FailSafe) and layers[-1] is policy
+    lags = [layer for layer in layers if isinstance(layer, CommandLag)]
+    if expected is None:
+        assert lags == []
+    else:
+        assert len(lags) == 1 and lags[0].time_constant == pytest.approx(expected)
+        assert lags[0].mapping == "log"
+    assert isinstance(layers[-2], ChannelAdapter) == (env_lag == 0.0)  # no actuator channel
+    bare = _layers(policy.for_env(env, fail_safe=False, match_actuator=False))
+    assert not any(isinstance(layer, (FailSafe, CommandLag)) for layer in bare)
+
+
+def test_on_an_ideal_actuator_the_sensors_policy_stops_shorter_with_its_nominal_lag():
+    """The sensors policy (trained on 2-30 ms actuators, nominal 10 ms) on an ideal actuator:
+    without the lag match it switches between little and full torque from one period to the
+    next; with it, the torque it asks for changes less and the stop is shorter."""
+    policy = load_policy("sensors")
+    env = QuarterCarBrakeEnv(
+        **{**policy.env_kwargs, "sensor_noise": 0.0, "actuator_time_constant": 0.0}
+    )
+    matched, info, _ = _stop(env, policy.for_env(env), 100 / 3.6)
+    raw, raw_info, _ = _stop(env, policy.for_env(env, match_actuator=False), 100 / 3.6)
+
+    def swing(actions):  # mean |Δc| per control period
+        return np.abs(np.diff(command_of(0.5 * (actions.ravel() + 1.0), "log"))).mean()
+
+    assert swing(matched) < 0.5 * swing(raw)
+    assert info["stopping_distance"] < raw_info["stopping_distance"]
