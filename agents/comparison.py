@@ -14,7 +14,8 @@ name                    label             runs on
 
 ``default_controllers(["policy", "oracle"], model_path)`` builds the list for
 :func:`qcar_gym.evaluation.evaluate`. The policies run behind their fail-safe; with
-``fail_safe=False`` their labels end in "without fail-safe".
+``fail_safe=False`` their labels end in "without fail-safe"; with their actuator matched
+(``match_actuator=False``: "without actuator matching").
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ def policy_controller(
     name: str = "policy",
     color: str = "C0",
     fail_safe: bool = True,
+    match_actuator: bool = True,
 ) -> ControllerSpec:
     """The trained policy at ``model_path`` (a run folder or model .zip, or a shipped policy's
     name; None: the shipped full-observation one), as the controller ``name``.
@@ -45,8 +47,11 @@ def policy_controller(
     policy", "PPO policy (sensors)", ...). ``trust`` loads old-format (pickled) files, which
     executes code from them (:func:`agents.load_policy`). Each env gets the policy behind its
     fail-safe (:class:`agents.policy.FailSafe`), without it for ``fail_safe=False`` (then its
-    label says "without fail-safe"); its ``details`` (``summary.json``) record the model file it
-    loaded (``model_file``, the resolved path, also for a shipped policy) and ``fail_safe``. Raises
+    label says "without fail-safe"), and with its actuator matched where the env's is faster
+    than its nominal one (:class:`agents.policy.CommandLag`) unless not ``match_actuator`` (then
+    its label says "without actuator matching"); its ``details`` (``summary.json``) record the
+    model file it loaded (``model_file``, the resolved path, also for a shipped policy),
+    ``fail_safe`` and ``actuator_matching``. Raises
     :class:`agents.policy.PolicyLoadError` (a ``ValueError``) for a missing or corrupt model.
     """
     from agents.policy import load_policy  # the training stack, only when a policy is asked for
@@ -57,8 +62,14 @@ def policy_controller(
         label += " (sensors)"
     if not fail_safe:
         label += " without fail-safe"
-    make = functools.partial(policy.for_env, fail_safe=fail_safe)
-    details = {"model_file": str(policy.path), "fail_safe": fail_safe}
+    if not match_actuator:
+        label += " without actuator matching"
+    make = functools.partial(policy.for_env, fail_safe=fail_safe, match_actuator=match_actuator)
+    details = {
+        "model_file": str(policy.path),
+        "fail_safe": fail_safe,
+        "actuator_matching": match_actuator,
+    }
     return ControllerSpec(name, label, dict(policy.env_kwargs), make, color, details)
 
 
@@ -78,13 +89,15 @@ def default_controllers(
     trust: bool = False,
     sensors_model_path: str | Path | None = None,
     fail_safe: bool = True,
+    match_actuator: bool = True,
 ) -> list[ControllerSpec]:
     """The specs of ``names`` (out of :data:`CONTROLLER_NAMES`), in that order.
 
     All names are checked before the policies (if named) are loaded: ``"policy"`` from
     ``model_path``, ``"policy_sensors"`` from ``sensors_model_path`` (default: the shipped
     sensors policy); with ``trust`` old-format pickled files too, executing code from them;
-    behind their fail-safe unless not ``fail_safe``.
+    behind their fail-safe unless not ``fail_safe``, with their actuator matched unless not
+    ``match_actuator``.
 
     Raises:
         ValueError: an unknown or repeated name, or no name; ``PolicyLoadError`` (a
@@ -99,7 +112,9 @@ def default_controllers(
     check_distinct("controllers", names)
     specs = {}
     if "policy" in names:
-        specs["policy"] = policy_controller(model_path, trust=trust, fail_safe=fail_safe)
+        specs["policy"] = policy_controller(
+            model_path, trust=trust, fail_safe=fail_safe, match_actuator=match_actuator
+        )
     if "policy_sensors" in names:
         specs["policy_sensors"] = policy_controller(
             sensors_model_path or "sensors",
@@ -107,5 +122,6 @@ def default_controllers(
             name="policy_sensors",
             color="C4",
             fail_safe=fail_safe,
+            match_actuator=match_actuator,
         )
     return [specs[n] if n in specs else BASELINES[n] for n in names]

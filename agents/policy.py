@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from agents.baselines import FULL_BRAKE, start_fail_safe_reason
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
-from qcar_gym.envs.setup import EnvSetup, action_of, command_of
+from qcar_gym.envs.setup import ACTION_MAPPINGS, EnvSetup, action_of, actions_to_commands
 from qcar_gym.envs.spec import ACTUATOR_CHANNEL, ObservationLayout
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -92,9 +92,10 @@ class TrainedPolicy:
         return self.setup.layout
 
     @property
-    def nominal_actuator_time(self) -> float:
+    def nominal_actuator_time_constant(self) -> float:
         """τ_n [s]: the actuator time constant of the policy's env arguments (0: ideal), the
-        one :class:`CommandLag` matches on a faster actuator."""
+        one :class:`CommandLag` matches on a faster actuator. A policy trained with lag groups
+        (``randomize``) has seen others too; τ_n is the one it is evaluated at."""
         return float(self.setup.arguments["actuator_time_constant"])
 
     @functools.cached_property
@@ -121,9 +122,10 @@ class TrainedPolicy:
            picks the training channels by name (and rescales them), e.g. for an env with an
            actuator lag the policy was not trained with;
         2. with ``match_actuator`` (the default), a :class:`CommandLag` when ``env``'s actuator
-           is faster than the policy's nominal one (:attr:`nominal_actuator_time` τ_n > the
-           env's τ_a): its commands pass a first-order lag of τ_n − τ_a, so that the lag and
-           the env's actuator in series respond as the actuator it was trained for;
+           is faster than the policy's nominal one (:attr:`nominal_actuator_time_constant` τ_n
+           > the env's τ_a, beyond a relative 1e-9): its commands pass a first-order lag of
+           τ_n − τ_a, so that the lag and the env's actuator in series respond about as the
+           nominal actuator (exactly for an ideal one; a rate limit is not modelled);
         3. with ``fail_safe`` (the default), a :class:`FailSafe` in front, which brakes fully
            through the stops that a production ABS would not cycle or that lie outside the
            policy's training (its docstring).
@@ -136,10 +138,10 @@ class TrainedPolicy:
         predictor: Any = self
         if not self._is_training_layout(given):
             predictor = ChannelAdapter(self, self.layout, given)
-        lag = self.nominal_actuator_time - float(base.actuator_time_constant)
-        if match_actuator and lag > 0.0:
+        nominal, actual = self.nominal_actuator_time_constant, float(base.actuator_time_constant)
+        if match_actuator and nominal > actual * (1.0 + 1e-9):  # not for a last-bit difference
             predictor = CommandLag(
-                predictor, lag, float(base.control_period), base.setup.action_mapping
+                predictor, nominal - actual, float(base.control_period), base.setup.action_mapping
             )
         if not fail_safe:
             return predictor
@@ -343,10 +345,10 @@ class FailSafeState:
 
 
 class CommandLag:
-    """A policy's predictor in front of an actuator faster than the one it was trained for.
+    """A policy's predictor in front of an actuator faster than its nominal one.
 
-    Each brake command c = T_B^mx / T_max of the predictor's action (through the env's action
-    mapping, :func:`~qcar_gym.envs.setup.command_of`) passes a first-order lag of time constant
+    Each brake command c = T_B^mx / T_max of the predictor's action (by the env's rule,
+    :func:`~qcar_gym.envs.setup.actions_to_commands`) passes a first-order lag of time constant
     τ [s] at the control period h [s],
 
         c_f,k = c_f,k-1 + (c_k − c_f,k-1) (1 − exp(−h/τ)),   c_f = 0 at the start of a stop,
@@ -354,7 +356,8 @@ class CommandLag:
     and the action of c_f is returned (:func:`~qcar_gym.envs.setup.action_of`).
     :meth:`TrainedPolicy.for_env` sets τ = τ_n − τ_a, the policy's nominal actuator time
     constant minus the env's: first-order lags in series add their time constants (to first
-    order in s), so what reaches the brake responds about as the nominal actuator would. A
+    order in s), so what reaches the brake responds about as the nominal actuator would
+    (exactly on an ideal actuator; an ``actuator_rate_limit`` is not modelled). A
     policy trained on a hydraulic actuator otherwise meets an ideal one with commands tuned
     for a lag: the shipped sensors policy (τ_n 10 ms) then changes its torque by 680 Nm per
     4 ms period on average (dry, 100 km/h, no noise; 182 Nm through this lag). The actuator
@@ -365,7 +368,7 @@ class CommandLag:
         predictor: the policy (or its :class:`ChannelAdapter`) for this env.
         time_constant: τ [s], > 0 (finite).
         control_period: h [s], the env's, > 0.
-        mapping: the env's action mapping (``"linear"`` or ``"log"``).
+        mapping: the env's action mapping, one of ``ACTION_MAPPINGS``.
     """
 
     def __init__(
@@ -376,6 +379,8 @@ class CommandLag:
                 f"time_constant = {time_constant!r} s and control_period = {control_period!r} s "
                 "must both be finite and > 0"
             )
+        if mapping not in ACTION_MAPPINGS:
+            raise ValueError(f"mapping = {mapping!r}; allowed: {list(ACTION_MAPPINGS)}")
         self.predictor = predictor
         self.time_constant = float(time_constant)
         self.mapping = mapping
@@ -399,8 +404,9 @@ class CommandLag:
             lagged[_start_flags(episode_start, len(rows))] = 0.0
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
         action = np.asarray(action, dtype=np.float32)
-        u = np.clip(0.5 * (action.reshape(len(rows)).astype(np.float64) + 1.0), 0.0, 1.0)
-        lagged += (command_of(u, self.mapping) - lagged) * self.gain
+        commands = np.empty(len(rows))
+        actions_to_commands(action.reshape(len(rows)), len(rows), commands, self.mapping)
+        lagged += (commands - lagged) * self.gain
         lagged_action = action_of(lagged, self.mapping).astype(np.float32)
         return lagged_action.reshape(action.shape), CommandLagState(inner, lagged)
 

@@ -1,6 +1,7 @@
 """Robustness study of the rule-based ABS: ``python benchmarks/bench_rule_based_abs.py``;
 ``--controller policy`` or ``policy_sensors`` (``--model DIR``) studies a trained policy instead
-(behind its fail-safe, :class:`agents.policy.FailSafe`; ``--no-fail-safe`` for the bare policy),
+(behind its fail-safe, :class:`agents.policy.FailSafe`; ``--no-fail-safe`` for the bare policy;
+with its actuator matched, ``--no-actuator-matching`` without),
 ``oracle`` / ``oracle_hold`` the privileged slip oracle (PI / hold torque) at the policies' 4 ms
 control.
 
@@ -137,14 +138,15 @@ ORACLE_ENV = {"control_period": 0.004, "action_mapping": "log"}
 
 
 def make_controller(
-    name: str, model: str | None, fail_safe: bool = True
+    name: str, model: str | None, fail_safe: bool = True, match_actuator: bool = True
 ) -> Callable[[Cell, float], tuple[Any, Any]]:
     """``make(cell, speed_scale_kmh) -> (env, controller)`` for ``--controller``: the rule-based
     ABS on the sensors, or a trained policy (``policy``: the shipped full-observation one,
     ``policy_sensors``: the sensors one, or ``--model``) on its own env arguments with the
     cell's noise, lag and the v0 range up to the speed scale (the policy reads its channels
     rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale; behind its
-    :class:`agents.policy.FailSafe` unless not ``fail_safe``), or the slip oracle (``oracle``,
+    :class:`agents.policy.FailSafe` unless not ``fail_safe``, with its actuator matched unless
+    not ``match_actuator``), or the slip oracle (``oracle``,
     ``oracle_hold``) at :data:`ORACLE_ENV`."""
     if name == "rule_based":
 
@@ -180,7 +182,7 @@ def make_controller(
                 "max_episode_time": MAX_EPISODE_TIME,
             }
         )
-        return env, policy.for_env(env, fail_safe=fail_safe)
+        return env, policy.for_env(env, fail_safe=fail_safe, match_actuator=match_actuator)
 
     return trained
 
@@ -325,18 +327,32 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="a policy without its fail-safe (agents.policy.FailSafe)",
     )
+    parser.add_argument(
+        "--no-actuator-matching",
+        action="store_true",
+        help="a policy without matching a faster actuator (agents.policy.CommandLag)",
+    )
     parser.add_argument("--json", help="also write every stop to this JSON file")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    if args.no_fail_safe and not args.controller.startswith("policy"):
-        parser.error(f"--no-fail-safe is for a policy, not --controller {args.controller}")
+    for flag, given in (
+        ("--no-fail-safe", args.no_fail_safe),
+        ("--no-actuator-matching", args.no_actuator_matching),
+    ):
+        if given and not args.controller.startswith("policy"):
+            parser.error(f"{flag} is for a policy, not --controller {args.controller}")
     if not (math.isfinite(args.speed_scale) and 10.0 <= args.speed_scale <= 200.0):
         raise SystemExit(f"--speed-scale {args.speed_scale!r} must be in [10, 200] km/h")
     grid, jumps = (QUICK_GRID, QUICK_JUMPS) if args.quick else (FULL_GRID, JUMPS)
     cells = [c for c in grid_cells(grid, jumps) if c.speed_kmh <= args.speed_scale]
     locked = locked_distances(args.seed, args.speed_scale)
-    make = make_controller(args.controller, args.model, fail_safe=not args.no_fail_safe)
+    make = make_controller(
+        args.controller,
+        args.model,
+        fail_safe=not args.no_fail_safe,
+        match_actuator=not args.no_actuator_matching,
+    )
     start = time.perf_counter()
     rows = []
     with progress(len(cells), "stops", disable=args.no_progress) as bar:
@@ -348,6 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         write_json(args.json, {"controller": args.controller,
                                "fail_safe": not args.no_fail_safe,
+                               "actuator_matching": not args.no_actuator_matching,
                                "seed": args.seed, "speed_scale_kmh": args.speed_scale,
                                "stops": rows})  # fmt: skip
 

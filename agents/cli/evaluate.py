@@ -125,6 +125,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "fully through stops outside their training",
     )
     parser.add_argument(
+        "--no-actuator-matching",
+        action="store_true",
+        help="run the policies without matching a faster actuator to their nominal one "
+        "(agents.policy.CommandLag)",
+    )
+    parser.add_argument(
         "--trust-model",
         action="store_true",
         help="load old-format (pickled) model files: this EXECUTES CODE from them",
@@ -140,14 +146,19 @@ def main(argv: list[str] | None = None) -> int:
         names = comma_list(args.controllers)
         grid = parse_grid(args.surfaces, args.speeds, args.roads, args.episodes, args.seed)
         conditions = evaluation_conditions(args.sensor_noise, args.actuator_time_constant)
-        if args.no_fail_safe and not any(n.startswith("policy") for n in names):
-            raise ValueError(f"--no-fail-safe is for a policy; --controllers {args.controllers}")
+        for flag, given in (
+            ("--no-fail-safe", args.no_fail_safe),
+            ("--no-actuator-matching", args.no_actuator_matching),
+        ):
+            if given and not any(n.startswith("policy") for n in names):
+                raise ValueError(f"{flag} is for a policy; --controllers {args.controllers}")
         controllers = default_controllers(
             names,
             args.model,
             trust=args.trust_model,
             sensors_model_path=args.sensors_model,
             fail_safe=not args.no_fail_safe,
+            match_actuator=not args.no_actuator_matching,
         )
         check_writable(out, OUTPUT_FILES)
     except ValueError as error:

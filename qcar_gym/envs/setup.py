@@ -17,7 +17,7 @@ import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -298,22 +298,32 @@ def command_of(u: Any, mapping: str) -> Any:
     return np.expm1(np.log1p(LOG_MAPPING_SPAN) * u) / LOG_MAPPING_SPAN
 
 
-def action_of(command: Any, mapping: str = "linear") -> Any:
-    """The action a ∈ [-1, 1] whose brake command is ``command`` ∈ [0, 1] (clipped into it):
-    the inverse of :func:`command_of`, for controllers that compute a torque. A float gives a
-    float; an array gives a float64 array of its shape."""
-    if np.ndim(command) > 0:
-        cs = np.clip(np.asarray(command, dtype=np.float64), 0.0, 1.0)
-        if mapping != "linear":
-            cs = np.log1p(LOG_MAPPING_SPAN * cs) / math.log1p(LOG_MAPPING_SPAN)
-        return 2.0 * cs - 1.0
-    c = min(max(float(command), 0.0), 1.0)
+def _action_of_command(command: float, mapping: str) -> float:
+    c = min(max(command, 0.0), 1.0)
     u = (
         c
         if mapping == "linear"
         else math.log1p(LOG_MAPPING_SPAN * c) / math.log1p(LOG_MAPPING_SPAN)
     )
     return 2.0 * u - 1.0
+
+
+@overload
+def action_of(command: float, mapping: str = "linear") -> float: ...
+@overload
+def action_of(command: np.ndarray, mapping: str = "linear") -> np.ndarray: ...
+def action_of(command: float | np.ndarray, mapping: str = "linear") -> float | np.ndarray:
+    """The action a ∈ [-1, 1] whose brake command is ``command`` ∈ [0, 1] (clipped into it):
+    the inverse of :func:`command_of`, for controllers that compute a torque. A float gives a
+    float; an array gives a float64 array of its shape, element by element the same.
+    ``ValueError`` for a ``mapping`` not in :data:`ACTION_MAPPINGS`."""
+    if mapping not in ACTION_MAPPINGS:
+        raise ValueError(f"mapping = {mapping!r}; allowed: {list(ACTION_MAPPINGS)}")
+    if np.ndim(command) == 0:
+        return _action_of_command(float(command), mapping)
+    values = np.asarray(command, dtype=np.float64)
+    actions = [_action_of_command(float(c), mapping) for c in values.ravel()]
+    return np.array(actions, dtype=np.float64).reshape(values.shape)
 
 
 def action_to_command(action: Any, mapping: str = "linear") -> float:

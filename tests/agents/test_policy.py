@@ -24,7 +24,7 @@ from agents.policy import (
     resolve_model_path,
 )
 from qcar_gym.envs import QuarterCarBrakeEnv
-from qcar_gym.envs.setup import action_of, command_of
+from qcar_gym.envs.setup import action_of, actions_to_commands, command_of
 
 
 def test_names_select_the_shipped_policies_and_paths_stay_paths(tmp_path, monkeypatch):
@@ -170,27 +170,33 @@ def test_more_noise_than_trained_on_any_channel_is_outside_the_training():
     assert reason == UNTRAINED_NOISE_REASON and (actions == FULL_BRAKE).all()
 
 
-@pytest.mark.parametrize("fail_safe", [True, False])
-def test_the_comparison_runs_the_policies_behind_the_fail_safe_unless_told(fail_safe):
+@pytest.mark.parametrize(("fail_safe", "match"), [(True, True), (False, True), (True, False)])
+def test_the_comparison_runs_the_policies_behind_the_fail_safe_unless_told(fail_safe, match):
     from agents.comparison import default_controllers
-    from agents.policy import FailSafe
 
-    specs = default_controllers(["policy", "policy_sensors"], fail_safe=fail_safe)
+    specs = default_controllers(
+        ["policy", "policy_sensors"], fail_safe=fail_safe, match_actuator=match
+    )
     for spec in specs:
         env = QuarterCarBrakeEnv(**spec.env_kwargs)
         assert isinstance(spec.make(env), FailSafe) == fail_safe
+        ideal = QuarterCarBrakeEnv(**{**spec.env_kwargs, "actuator_time_constant": 0.0})
+        assert any(isinstance(layer, CommandLag) for layer in _layers(spec.make(ideal))) == match
         record = json.loads(json.dumps(spec.record()))  # what summary.json keeps of it
         assert record["fail_safe"] is fail_safe and record["model_file"].endswith("model.zip")
+        assert record["actuator_matching"] is match
         assert record["env_kwargs"]["control_period"] == 0.004
-        assert spec.label.endswith("without fail-safe") != fail_safe
+        assert ("without fail-safe" in spec.label) != fail_safe
+        assert spec.label.endswith("without actuator matching") != match
 
 
-def test_evaluate_refuses_no_fail_safe_without_a_policy(tmp_path, capsys):
+def test_evaluate_refuses_the_policy_flags_without_a_policy(tmp_path, capsys):
     from agents.cli.evaluate import main
 
-    code = main(["--controllers", "locked,rule_based", "--no-fail-safe", "--out", str(tmp_path)])
-    assert code == 2
-    assert "--no-fail-safe is for a policy" in capsys.readouterr().err
+    for flag in ("--no-fail-safe", "--no-actuator-matching"):
+        code = main(["--controllers", "locked,rule_based", flag, "--out", str(tmp_path)])
+        assert code == 2
+        assert f"{flag} is for a policy" in capsys.readouterr().err
 
 
 def test_the_policy_runs_on_an_env_from_gymnasium_make():
@@ -243,44 +249,65 @@ def test_a_batch_with_one_episode_start_flag_restarts_every_row():
         policy.predict(rows, state, episode_start=[True, False])
 
 
-class _FullBrakeEveryRow:
-    """A predictor that asks for T_max in every row (and counts its calls as its state)."""
+class _ScriptedActions:
+    """A predictor that returns ``actions[k]`` (one per row) at its k-th call, its state k + 1."""
+
+    def __init__(self, actions):
+        self.actions = np.asarray(actions, dtype=np.float32)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        shape = (1,) if np.ndim(obs) == 1 else (len(obs), 1)
-        return np.ones(shape, dtype=np.float32), (state or 0) + 1
+        k = state or 0
+        rows = self.actions[k]
+        return (rows[:1, 0] if np.ndim(obs) == 1 else rows), k + 1
+
+
+def _commands(actions, mapping):
+    """The env's brake commands of ``actions`` (n, 1)."""
+    out = np.empty(len(actions))
+    actions_to_commands(np.asarray(actions, dtype=np.float32), len(actions), out, mapping)
+    return out
 
 
 @pytest.mark.parametrize("mapping", ["linear", "log"])
 def test_the_command_lag_is_a_first_order_lag_of_the_command_per_row(mapping):
-    """c_f,k = 1 − (1 − g)^k for a step to full braking, g = 1 − exp(−h/τ); a row's episode
-    start brings its lag back to 0, the other row's goes on; the inner state is passed on."""
-    lag = CommandLag(_FullBrakeEveryRow(), 0.01, 0.004, mapping)
+    """c_f,k = c_f,k-1 + (c_k − c_f,k-1) g, g = 1 − exp(−h/τ), c_f = 0 at a start, on the env's
+    commands of varying actions; a row's episode start restarts its lag alone; the inner state
+    is passed on and the caller's state is left as it was."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.0, 1.0, size=(5, 2, 1))
+    lag = CommandLag(_ScriptedActions(actions), 0.01, 0.004, mapping)
     g = 1.0 - np.exp(-0.4)
     assert lag.gain == pytest.approx(g, rel=1e-15)
     obs = np.zeros((2, 3), dtype=np.float32)
-    state, commands = None, []
-    for k in range(4):
-        start = np.array([k == 0, k == 2])
-        action, state = lag.predict(obs, state, episode_start=start)
+    expected = np.zeros(2)
+    state = None
+    for k in range(5):
+        start = np.array([k == 0, k == 3])
+        expected[start] = 0.0
+        expected += (_commands(actions[k], mapping) - expected) * g
+        before = None if state is None else state.command.copy()
+        action, new_state = lag.predict(obs, state, episode_start=start)
+        if state is not None:
+            np.testing.assert_array_equal(state.command, before)  # the caller's is kept
+        state = new_state
         assert action.shape == (2, 1) and action.dtype == np.float32
         assert isinstance(state, CommandLagState) and state.inner == k + 1
-        u = np.clip(0.5 * (action[:, 0].astype(np.float64) + 1.0), 0.0, 1.0)
-        commands.append(command_of(u, mapping))
-    commands = np.array(commands)
-    np.testing.assert_allclose(commands[:, 0], 1.0 - (1.0 - g) ** np.arange(1, 5), rtol=1e-6)
-    restarted = [g, 1 - (1 - g) ** 2, g, 1 - (1 - g) ** 2]  # row 1 starts again at k = 2
-    np.testing.assert_allclose(commands[:, 1], restarted, rtol=1e-6)
-    np.testing.assert_allclose(state.command, commands[-1], rtol=1e-6)
-    one, one_state = lag.predict(np.zeros(3, dtype=np.float32))  # one env: its shape kept
-    assert one.shape == (1,) and one_state.command.shape == (1,)
+        np.testing.assert_allclose(_commands(action, mapping), expected, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(state.command, expected, rtol=1e-12)
+    # one env's observation keeps its shape; a state of another batch size starts anew
+    one, one_state = lag.predict(np.zeros(3, dtype=np.float32), state)
+    assert one.shape == (1,) and one_state.command.shape == (1,) and one_state.inner == 1
+    np.testing.assert_allclose(one_state.command, g * _commands(actions[0][:1], mapping))
 
 
 def test_the_command_lag_refuses_a_bad_time_or_state():
+    predictor = _ScriptedActions(np.ones((1, 1, 1)))
     for tau in (0.0, float("inf"), float("nan")):
         with pytest.raises(ValueError, match=r"time_constant = .* s and control_period"):
-            CommandLag(_FullBrakeEveryRow(), tau, 0.004, "log")
-    lag = CommandLag(_FullBrakeEveryRow(), 0.01, 0.004, "log")
+            CommandLag(predictor, tau, 0.004, "log")
+    with pytest.raises(ValueError, match=r"mapping = 'exp'; allowed: \['linear', 'log'\]"):
+        CommandLag(predictor, 0.01, 0.004, "exp")
+    lag = CommandLag(predictor, 0.01, 0.004, "log")
     with pytest.raises(TypeError, match="pass back the CommandLagState"):
         lag.predict(np.zeros(3, dtype=np.float32), state=3)
 
@@ -291,6 +318,13 @@ def test_action_of_takes_arrays_as_it_takes_floats():
         arrays = action_of(commands, mapping)
         assert arrays.shape == commands.shape
         np.testing.assert_array_equal(arrays, [action_of(float(c), mapping) for c in commands])
+        assert arrays.dtype == np.float64 and action_of(commands.reshape(5, 1), mapping).shape == (
+            5,
+            1,
+        )
+        np.testing.assert_allclose(command_of(0.5 * (arrays[:4] + 1.0), mapping), commands[:4])
+    with pytest.raises(ValueError, match=r"mapping = 'exp'; allowed"):
+        action_of(0.5, "exp")
 
 
 def _layers(predictor):
@@ -311,6 +345,7 @@ def _layers(predictor):
         ("sensors", 0.03, None),  # slower: nothing to match
         ("full", 0.0, 0.002),
         ("full", 0.002, None),
+        ("full", 0.002 * (1 - 1e-12), None),  # a last-bit difference is no faster actuator
     ],
 )
 def test_for_env_matches_only_an_actuator_faster_than_the_nominal_one(name, env_lag, expected):
@@ -327,6 +362,9 @@ def test_for_env_matches_only_an_actuator_faster_than_the_nominal_one(name, env_
     assert isinstance(layers[-2], ChannelAdapter) == (env_lag == 0.0)  # no actuator channel
     bare = _layers(policy.for_env(env, fail_safe=False, match_actuator=False))
     assert not any(isinstance(layer, (FailSafe, CommandLag)) for layer in bare)
+    unguarded = _layers(policy.for_env(env, fail_safe=False))
+    assert not isinstance(unguarded[0], FailSafe)
+    assert any(isinstance(layer, CommandLag) for layer in unguarded) == (expected is not None)
 
 
 def test_on_an_ideal_actuator_the_sensors_policy_stops_shorter_with_its_nominal_lag():
