@@ -13,9 +13,9 @@ name                    label             runs on
 ======================  ================  ====================================================
 
 ``default_controllers(["policy", "oracle"], model_path)`` builds the list for
-:func:`qcar_gym.evaluation.evaluate`. The policies run behind their fail-safe; with
-``fail_safe=False`` their labels end in "without fail-safe"; with their actuator matched
-(``match_actuator=False``: "without actuator matching").
+:func:`qcar_gym.evaluation.evaluate`. The policies run behind their fail-safe (with
+``fail_safe=False`` their labels say "without fail-safe") and with their actuator matched (with
+``match_actuator=False`` their labels say "without actuator matching").
 """
 
 from __future__ import annotations

@@ -125,7 +125,7 @@ class TrainedPolicy:
            is faster than the policy's nominal one (:attr:`nominal_actuator_time_constant` τ_n
            > the env's τ_a, beyond a relative 1e-9): its commands pass a first-order lag of
            τ_n − τ_a, so that the lag and the env's actuator in series respond about as the
-           nominal actuator (exactly for an ideal one; a rate limit is not modelled);
+           nominal actuator (see :class:`CommandLag`; a rate limit is not modelled);
         3. with ``fail_safe`` (the default), a :class:`FailSafe` in front, which brakes fully
            through the stops that a production ABS would not cycle or that lie outside the
            policy's training (its docstring).
@@ -357,7 +357,9 @@ class CommandLag:
     :meth:`TrainedPolicy.for_env` sets τ = τ_n − τ_a, the policy's nominal actuator time
     constant minus the env's: first-order lags in series add their time constants (to first
     order in s), so what reaches the brake responds about as the nominal actuator would
-    (exactly on an ideal actuator; an ``actuator_rate_limit`` is not modelled). A
+    (on an ideal actuator: the torque the nominal one reaches at the end of each control period,
+    held through the period, where the env's lag moves at every 2 ms physics step; an
+    ``actuator_rate_limit`` is not modelled). A
     policy trained on a hydraulic actuator otherwise meets an ideal one with commands tuned
     for a lag: the shipped sensors policy (τ_n 10 ms) then changes its torque by 680 Nm per
     4 ms period on average (dry, 100 km/h, no noise; 182 Nm through this lag). The actuator

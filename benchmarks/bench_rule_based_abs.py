@@ -364,7 +364,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         write_json(args.json, {"controller": args.controller,
                                "fail_safe": not args.no_fail_safe,
-                               "actuator_matching": not args.no_actuator_matching,
+                               "actuator_matching": (not args.no_actuator_matching
+                                                     if args.controller.startswith("policy")
+                                                     else None),
                                "seed": args.seed, "speed_scale_kmh": args.speed_scale,
                                "stops": rows})  # fmt: skip
 
