@@ -233,6 +233,19 @@ def _start_flags(episode_start: Any, rows: int) -> np.ndarray:
     return flags
 
 
+def _observation_rows(obs: Any, state: Any, state_type: type) -> np.ndarray:
+    """``obs`` (one env's or a batch) as float32 rows, after checking that ``state`` is None or a
+    ``state_type``: ``TypeError`` naming what to pass back (the predictors of
+    :meth:`TrainedPolicy.for_env` keep their own state types)."""
+    if state is not None and not isinstance(state, state_type):
+        raise TypeError(
+            f"state of type {type(state).__name__}: pass back the {state_type.__name__} that "
+            "this predictor returned (or None at the start of a stop)"
+        )
+    rows = np.atleast_1d(np.asarray(obs, dtype=np.float32))
+    return rows.reshape(-1, rows.shape[-1])
+
+
 @dataclass
 class EstimatorState:
     """The ``state`` of a policy with speed estimates: each env's filter and, with
@@ -312,13 +325,7 @@ class FailSafe:
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: the policy's action, or full braking in the rows whose stop the
         fail-safe brakes, and the :class:`FailSafeState`."""
-        if state is not None and not isinstance(state, FailSafeState):
-            raise TypeError(
-                f"state of type {type(state).__name__}: pass back the FailSafeState that this "
-                "predictor returned (or None at the start of a stop)"
-            )
-        rows = np.atleast_1d(np.asarray(obs, dtype=np.float32))
-        rows = rows.reshape(-1, rows.shape[-1])
+        rows = _observation_rows(obs, state, FailSafeState)
         inner, reasons = None, [""] * len(rows)
         starts = np.ones(len(rows), dtype=bool)
         if state is not None and len(state.reasons) == len(rows):
@@ -392,13 +399,7 @@ class CommandLag:
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: the predictor's action through the lag, and the
         :class:`CommandLagState`."""
-        if state is not None and not isinstance(state, CommandLagState):
-            raise TypeError(
-                f"state of type {type(state).__name__}: pass back the CommandLagState that this "
-                "predictor returned (or None at the start of a stop)"
-            )
-        rows = np.atleast_1d(np.asarray(obs, dtype=np.float32))
-        rows = rows.reshape(-1, rows.shape[-1])
+        rows = _observation_rows(obs, state, CommandLagState)
         if state is None or len(state.command) != len(rows):
             inner, lagged = None, np.zeros(len(rows))
         else:
