@@ -146,7 +146,14 @@ class TrainedPolicy:
         if not fail_safe:
             return predictor
         noise = float(base.sensor_noise)
-        return FailSafe(predictor, given, noise, self.trained_noise, self.trained_speed_noise)
+        return FailSafe(
+            predictor,
+            given,
+            noise,
+            self.trained_noise,
+            self.trained_speed_noise,
+            float(base.control_period),
+        )
 
     def _is_training_layout(self, given: ObservationLayout) -> bool:
         """Whether ``given`` has the training channels, bounds and scales."""
@@ -257,28 +264,38 @@ class EstimatorState:
 
 #: Fail-safe reason of a stop whose sensor noise the policy was not trained with.
 UNTRAINED_NOISE_REASON = "sensor noise beyond the policy's training"
+#: The fail-safe's start check runs on each of a stop's first START_SAMPLES observations (16 ms
+#: at the shipped policies' 4 ms control period), on the filtered speed estimate: one wheel-speed
+#: reading 2.6 σ_v high let the full policy brake a stop from 30 km/h whose noise it cannot
+#: resolve there (μ_n 1.5, noise 0.03: 1.017 × the locked wheel's distance).
+START_SAMPLES = 4
 
 
 class FailSafe:
     """A trained policy's predictor behind the fail-safe of a production ABS.
 
-    At the first observation of each stop it decides, from the wheel-speed reading v̂ (the
-    wheel still rolls freely) and the env's per-sample wheel-speed noise σ_v = ``sensor_noise``
-    × its wheel-speed scale [m/s], whether the policy brakes this stop. Full braking (a = +1, as
-    :class:`agents.LockedWheel`) for the whole stop instead, with the reason in
-    :attr:`fail_safe`, when
+    At each of the first :data:`START_SAMPLES` observations of a stop it checks, from the
+    vehicle-speed estimate v̂ and the env's per-sample wheel-speed noise σ_v = ``sensor_noise``
+    × its wheel-speed scale [m/s], whether the policy brakes this stop. v̂ is that of the
+    rule-based ABS's Kalman filter (:class:`agents.baselines.SpeedObserver`, through
+    :class:`agents.estimation.SpeedEstimates`, designed for the env's noise): it starts at the
+    stop's first wheel-speed reading (the wheel still rolls freely) and is refined by the next
+    ones and the accelerometer, so that one reading far off does not decide. Full braking
+    (a = +1, as :class:`agents.LockedWheel`) from the first check that fails to the end of the
+    stop, with the reason in :attr:`fail_safe`, when
 
     * the rule-based ABS would not cycle either
-      (:func:`agents.baselines.start_fail_safe_reason`): v̂ below START_SPEED, or σ_v >
-      START_RESOLUTION v̂ (the slip cannot be resolved at this speed; decided on the one
-      reading, as the rule-based ABS does);
+      (:func:`agents.baselines.start_fail_safe_reason`, the check it makes on its own v̂): v̂
+      below START_SPEED, or σ_v > START_RESOLUTION v̂ (the slip cannot be resolved at this
+      speed);
     * the env's noise exceeds the largest the policy was trained with, in m/s on the wheel
       speed (:attr:`TrainedPolicy.trained_speed_noise`) or in observation units on any channel
       (:attr:`TrainedPolicy.trained_noise`): a learned controller is not trusted outside its
       training (``UNTRAINED_NOISE_REASON``).
 
-    Otherwise the actions are the predictor's, bit for bit: it runs on every observation (so that
-    its state is the one it has without the fail-safe) and its action is returned as it is.
+    The noise checks fail at the first observation or not at all. Otherwise the actions are
+    the predictor's, bit for bit: it runs on every observation (so that its state is the one
+    it has without the fail-safe) and its action is returned as it is.
     Takes one env's observations or a batch (one decision per row). Its ``state`` is a
     :class:`FailSafeState`, the policy's own and the decisions; pass it back at every step: a
     None ``state`` (or one of another batch size) starts a stop in every row, an
@@ -290,6 +307,7 @@ class FailSafe:
         layout: the env's observation layout.
         sensor_noise: the env's ``sensor_noise`` [-].
         trained_noise, trained_speed_noise: the largest the policy was trained with [-], [m/s].
+        control_period: the env's control period h_c [s] (the filter's step), > 0.
     """
 
     def __init__(
@@ -299,9 +317,14 @@ class FailSafe:
         sensor_noise: float,
         trained_noise: float,
         trained_speed_noise: float,
+        control_period: float,
     ) -> None:
+        if not 0.0 < control_period < math.inf:
+            raise ValueError(f"control_period = {control_period!r} s must be finite and > 0")
         self.predictor = predictor
-        self._wheel = layout.index("wheel_speed")
+        self._layout = layout
+        self._sensor_noise = float(sensor_noise)
+        self._control_period = float(control_period)
         self._wheel_scale = layout.scale("wheel_speed")
         #: σ_v of the env's wheel-speed channel, per sample [m/s].
         self.speed_noise = float(sensor_noise) * self._wheel_scale
@@ -315,40 +338,61 @@ class FailSafe:
         #: Why the (first) env's present stop is braked fully ("" while the policy brakes it).
         self.fail_safe = ""
 
-    def reason(self, wheel_speed: float) -> str:
-        """The fail-safe reason of a stop whose first wheel-speed reading is ``wheel_speed``
-        [m/s] ("" if the policy brakes it)."""
+    def reason(self, speed: float) -> str:
+        """The fail-safe reason of a stop whose speed estimate in its first
+        :data:`START_SAMPLES` observations is ``speed`` [m/s] ("" if the policy brakes it)."""
         if self.untrained:
             return UNTRAINED_NOISE_REASON
-        return start_fail_safe_reason(wheel_speed, self.speed_noise)
+        return start_fail_safe_reason(speed, self.speed_noise)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: the policy's action, or full braking in the rows whose stop the
         fail-safe brakes, and the :class:`FailSafeState`."""
+        from agents.estimation import SpeedEstimates
+
         rows = _observation_rows(obs, state, FailSafeState)
-        inner, reasons = None, [""] * len(rows)
-        starts = np.ones(len(rows), dtype=bool)
-        if state is not None and len(state.reasons) == len(rows):
-            inner, reasons = state.inner, list(state.reasons)
+        if state is None or len(state.reasons) != len(rows):
+            inner, reasons, samples = None, [""] * len(rows), [0] * len(rows)
+            starts = np.ones(len(rows), dtype=bool)
+            estimates = SpeedEstimates(
+                self._layout, self._control_period, self._sensor_noise, len(rows)
+            )
+        else:
+            inner, reasons, samples = state.inner, list(state.reasons), list(state.samples)
             starts = _start_flags(episode_start, len(rows))
-        for i in np.flatnonzero(starts):
-            reasons[i] = self.reason(float(rows[i, self._wheel]) * self._wheel_scale)
+            estimates = state.estimates
+        checked = [
+            i
+            for i in range(len(rows))
+            if starts[i] or (samples[i] < START_SAMPLES and not reasons[i])
+        ]
+        if checked:
+            estimates = estimates.copy()  # the caller's is kept
+        for i in checked:
+            start = bool(starts[i])
+            estimates.update(i, rows[i], start)
+            samples[i] = 1 if start else samples[i] + 1
+            reasons[i] = self.reason(estimates.observers[i].vehicle)
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
         braked = np.array([bool(r) for r in reasons], dtype=bool)
         if braked.any():
             action = np.array(action, copy=True)
             action.reshape(len(rows), -1)[braked] = FULL_BRAKE
         self.fail_safe = reasons[0] if reasons else ""
-        return action, FailSafeState(inner, tuple(reasons))
+        return action, FailSafeState(inner, tuple(reasons), tuple(samples), estimates)
 
 
 @dataclass(frozen=True)
 class FailSafeState:
     """The ``state`` of a :class:`FailSafe`: the policy's own ``state`` and, per env, why its
-    present stop is braked fully ("" where the policy brakes it)."""
+    present stop is braked fully ("" where the policy brakes it), how many of the stop's
+    observations it has checked and its speed filter
+    (:class:`agents.estimation.SpeedEstimates`)."""
 
     inner: Any
     reasons: tuple[str, ...]
+    samples: tuple[int, ...]
+    estimates: Any
 
 
 class CommandLag:

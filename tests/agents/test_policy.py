@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from agents import LockedWheel
-from agents.baselines import FULL_BRAKE, LOW_SPEED_REASON, NOISE_REASON
+from agents.baselines import FULL_BRAKE, LOW_SPEED_REASON, NOISE_REASON, start_fail_safe_reason
 from agents.policy import (
     PRETRAINED,
     PRETRAINED_DIR,
+    START_SAMPLES,
     UNTRAINED_NOISE_REASON,
     ChannelAdapter,
     CommandLag,
@@ -129,6 +130,53 @@ def test_outside_its_training_the_policy_brakes_fully(top_kmh, noise, v0_kmh, ex
     assert (actions == FULL_BRAKE).all()
     _, locked, _ = _stop(env, LockedWheel(env), v0_kmh / 3.6)
     assert info["stopping_distance"] == locked["stopping_distance"]
+
+
+def test_one_high_first_reading_does_not_decide_the_start():
+    """From 30 km/h with noise 0.03 (σ_v 1.08 m/s) the slip cannot be resolved (σ_v > 0.1 ×
+    8.3 m/s), but the first wheel-speed reading of seed 0 is 11.2 m/s, which alone would pass.
+    The filtered estimate of the next observation fails the check: the policy's action until
+    then, full braking from there to the end of the stop."""
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "sensor_noise": 0.03})
+    guard = policy.for_env(env)
+    obs, _ = env.reset(seed=0, options={"surface": "dry", "v0": 30 / 3.6})
+    first = float(obs[policy.layout.index("wheel_speed")]) * policy.layout.scale("wheel_speed")
+    assert start_fail_safe_reason(first, guard.speed_noise) == ""  # one reading would pass
+    actions, _, reason = _stop(env, guard, 30 / 3.6)
+    bare, _, _ = _stop(env, policy.for_env(env, fail_safe=False), 30 / 3.6)
+    assert reason == NOISE_REASON
+    decided = int(np.argmax(actions.reshape(-1) == FULL_BRAKE))
+    assert 0 < decided < START_SAMPLES
+    np.testing.assert_array_equal(actions[:decided], bare[:decided])
+    assert (actions[decided:] == FULL_BRAKE).all()
+
+
+def test_the_start_check_keeps_the_callers_state_and_ends_after_its_samples():
+    """The same state passed twice gives the same decision (the caller's filter is not
+    advanced), and after START_SAMPLES observations of a stop the check no longer runs."""
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "sensor_noise": 0.01})
+    guard = policy.for_env(env)
+    obs, _ = env.reset(seed=0, options={"surface": "dry", "v0": 80 / 3.6})
+    _, state = guard.predict(obs, None, episode_start=True)
+    obs, *_ = env.step(np.array([0.5], dtype=np.float32))
+    _, once = guard.predict(obs, state)
+    _, twice = guard.predict(obs, state)
+    assert state.samples == (1,) and once.samples == twice.samples == (2,)
+    assert once.estimates.observers[0].vehicle == twice.estimates.observers[0].vehicle
+    assert once.estimates is not state.estimates
+    for _ in range(2 * START_SAMPLES):
+        obs, *_ = env.step(np.array([0.5], dtype=np.float32))
+        _, state = guard.predict(obs, state)
+    assert state.samples == (START_SAMPLES,) and state.reasons == ("",)
+
+
+@pytest.mark.parametrize("period", [0.0, -0.004, float("inf"), float("nan")])
+def test_the_fail_safe_refuses_a_bad_control_period(period):
+    policy = load_policy("full")
+    with pytest.raises(ValueError, match="control_period"):
+        FailSafe(policy, policy.layout, 0.0, 0.03, 1.0, period)
 
 
 def test_the_fail_safe_decides_per_env_and_per_stop():
