@@ -232,10 +232,17 @@ def start_fail_safe_reason(reference_speed: float, speed_noise: float) -> str:
     """Why a stop should be braked fully from its start ("" if it should not): it starts below
     START_SPEED [m/s] (too short for a cycle to pay), or the per-sample wheel-speed noise σ_v
     (``speed_noise`` [m/s]) exceeds START_RESOLUTION × the speed estimate ``reference_speed``
-    [m/s] (the slip cannot be resolved at this speed). The start check of
-    :class:`RuleBasedABS` and of a trained policy's fail-safe (:class:`agents.policy.FailSafe`)."""
+    [m/s] (the slip cannot be resolved at this speed: :func:`resolution_fail_safe_reason`).
+    The start check of :class:`RuleBasedABS` and of a trained policy's fail-safe
+    (:class:`agents.policy.FailSafe`)."""
     if reference_speed < START_SPEED:
         return LOW_SPEED_REASON
+    return resolution_fail_safe_reason(reference_speed, speed_noise)
+
+
+def resolution_fail_safe_reason(reference_speed: float, speed_noise: float) -> str:
+    """:data:`NOISE_REASON` if the per-sample wheel-speed noise σ_v (``speed_noise`` [m/s])
+    exceeds START_RESOLUTION × the speed estimate ``reference_speed`` [m/s], else ""."""
     if speed_noise > START_RESOLUTION * reference_speed:
         return NOISE_REASON
     return ""

@@ -27,7 +27,7 @@ inputs. They are computed from the observation only: the simulator's state is ne
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -98,10 +98,17 @@ class SpeedEstimates:
         noise = float(setup.arguments["sensor_noise"])
         return cls(setup.layout, setup.control_period, noise, n)
 
-    def copy(self) -> SpeedEstimates:
-        """An independent copy: the same filters in the same state."""
+    def copy(self, cars: Iterable[int] | None = None) -> SpeedEstimates:
+        """A copy with the same filters in the same state: independent ones, or with ``cars``
+        only those cars' (the others shared with this one, for a caller that updates none but
+        ``cars`` in the copy)."""
         twin = copy.copy(self)
-        twin.observers = [copy.copy(observer) for observer in self.observers]
+        if cars is None:
+            twin.observers = [copy.copy(observer) for observer in self.observers]
+        else:
+            twin.observers = list(self.observers)
+            for i in cars:
+                twin.observers[i] = copy.copy(self.observers[i])
         return twin
 
     def _new_observer(self) -> SpeedObserver:

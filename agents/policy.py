@@ -19,7 +19,8 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.baselines import FULL_BRAKE, start_fail_safe_reason
+from agents.baselines import FULL_BRAKE, resolution_fail_safe_reason, start_fail_safe_reason
+from agents.estimation import SpeedEstimates
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
 from qcar_gym.envs.setup import ACTION_MAPPINGS, EnvSetup, action_of, actions_to_commands
 from qcar_gym.envs.spec import ACTUATOR_CHANNEL, ObservationLayout
@@ -193,8 +194,6 @@ class TrainedPolicy:
         self, obs: np.ndarray, state: Any, episode_start: Any
     ) -> tuple[np.ndarray, EstimatorState]:
         """``obs`` with the speed estimates appended, and the state that carries them on."""
-        from agents.estimation import SpeedEstimates
-
         rows = obs.reshape(-1, obs.shape[-1])
         if not isinstance(state, EstimatorState) or len(state.estimates) != len(rows):
             estimates = SpeedEstimates.for_env_kwargs(self.env_kwargs, len(rows))
@@ -258,44 +257,48 @@ class EstimatorState:
     """The ``state`` of a policy with speed estimates: each env's filter and, with
     ``frame_stack`` > 1, the stacked observations."""
 
-    estimates: Any  # agents.estimation.SpeedEstimates
+    estimates: SpeedEstimates
     stack: np.ndarray | None = None
 
 
 #: Fail-safe reason of a stop whose sensor noise the policy was not trained with.
 UNTRAINED_NOISE_REASON = "sensor noise beyond the policy's training"
-#: The fail-safe's start check runs on each of a stop's first START_SAMPLES observations (16 ms
-#: at the shipped policies' 4 ms control period), on the filtered speed estimate: one wheel-speed
-#: reading 2.6 σ_v high let the full policy brake a stop from 30 km/h whose noise it cannot
-#: resolve there (μ_n 1.5, noise 0.03: 1.017 × the locked wheel's distance).
+#: The fail-safe's resolution check runs on each of a stop's first START_SAMPLES observations
+#: (0 to 12 ms at the shipped policies' 4 ms control period), on the filtered speed estimate: one
+#: wheel-speed reading 2.6 σ_v high had let the full policy brake a stop from 30 km/h whose noise
+#: it cannot resolve there (μ_n 1.5, flat road, noise 0.03, no lag: 1.017 × the locked wheel's
+#: distance; 1.003 braked fully from the second observation).
 START_SAMPLES = 4
 
 
 class FailSafe:
     """A trained policy's predictor behind the fail-safe of a production ABS.
 
-    At each of the first :data:`START_SAMPLES` observations of a stop it checks, from the
-    vehicle-speed estimate v̂ and the env's per-sample wheel-speed noise σ_v = ``sensor_noise``
-    × its wheel-speed scale [m/s], whether the policy brakes this stop. v̂ is that of the
-    rule-based ABS's Kalman filter (:class:`agents.baselines.SpeedObserver`, through
-    :class:`agents.estimation.SpeedEstimates`, designed for the env's noise): it starts at the
-    stop's first wheel-speed reading (the wheel still rolls freely) and is refined by the next
-    ones and the accelerometer, so that one reading far off does not decide. Full braking
-    (a = +1, as :class:`agents.LockedWheel`) from the first check that fails to the end of the
-    stop, with the reason in :attr:`fail_safe`, when
+    From the vehicle-speed estimate v̂ and the env's per-sample wheel-speed noise σ_v =
+    ``sensor_noise`` × its wheel-speed scale [m/s] it checks whether the policy brakes this
+    stop. v̂ is that of the rule-based ABS's Kalman filter (:class:`agents.baselines.
+    SpeedObserver`, through :class:`agents.estimation.SpeedEstimates`, designed for the env's
+    noise): it starts at the stop's first wheel-speed reading (the wheel still rolls freely)
+    and is refined by the next ones and the accelerometer. Full braking (a = +1, as
+    :class:`agents.LockedWheel`) from the first check that fails to the end of the stop, with
+    the reason in :attr:`fail_safe`, when
 
-    * the rule-based ABS would not cycle either
-      (:func:`agents.baselines.start_fail_safe_reason`, the check it makes on its own v̂): v̂
-      below START_SPEED, or σ_v > START_RESOLUTION v̂ (the slip cannot be resolved at this
-      speed);
+    * the rule-based ABS would not cycle either (:func:`agents.baselines.
+      start_fail_safe_reason`): at the first observation v̂ (there the reading) below
+      START_SPEED, or at any of the first :data:`START_SAMPLES` σ_v > START_RESOLUTION v̂ (the
+      slip cannot be resolved at this speed). The rule-based ABS makes both checks at its first
+      observation only; repeating the second on the refined v̂ keeps one reading far off from
+      deciding it, and so this fail-safe brakes fully some stops that the rule-based ABS
+      cycles;
     * the env's noise exceeds the largest the policy was trained with, in m/s on the wheel
       speed (:attr:`TrainedPolicy.trained_speed_noise`) or in observation units on any channel
       (:attr:`TrainedPolicy.trained_noise`): a learned controller is not trusted outside its
       training (``UNTRAINED_NOISE_REASON``).
 
-    The noise checks fail at the first observation or not at all. Otherwise the actions are
-    the predictor's, bit for bit: it runs on every observation (so that its state is the one
-    it has without the fail-safe) and its action is returned as it is.
+    So only the resolution check may fail after a stop's first observation. Until a check
+    fails, and in the stops where none fails, the actions are the predictor's, bit for bit: it
+    runs on every observation (so that its state is the one it has without the fail-safe) and
+    its action is returned as it is.
     Takes one env's observations or a batch (one decision per row). Its ``state`` is a
     :class:`FailSafeState`, the policy's own and the decisions; pass it back at every step: a
     None ``state`` (or one of another batch size) starts a stop in every row, an
@@ -338,61 +341,65 @@ class FailSafe:
         #: Why the (first) env's present stop is braked fully ("" while the policy brakes it).
         self.fail_safe = ""
 
-    def reason(self, speed: float) -> str:
-        """The fail-safe reason of a stop whose speed estimate in its first
-        :data:`START_SAMPLES` observations is ``speed`` [m/s] ("" if the policy brakes it)."""
+    def reason(self, speed: float, first: bool = True) -> str:
+        """The fail-safe reason of a stop whose speed estimate is ``speed`` [m/s] at its first
+        observation (``first``) or at a later one of the first :data:`START_SAMPLES`, where
+        only the resolution is checked ("" if the policy brakes it)."""
         if self.untrained:
             return UNTRAINED_NOISE_REASON
-        return start_fail_safe_reason(speed, self.speed_noise)
+        if first:
+            return start_fail_safe_reason(speed, self.speed_noise)
+        return resolution_fail_safe_reason(speed, self.speed_noise)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: the policy's action, or full braking in the rows whose stop the
         fail-safe brakes, and the :class:`FailSafeState`."""
-        from agents.estimation import SpeedEstimates
-
         rows = _observation_rows(obs, state, FailSafeState)
         if state is None or len(state.reasons) != len(rows):
-            inner, reasons, samples = None, [""] * len(rows), [0] * len(rows)
+            inner, reasons, checked = None, [""] * len(rows), [0] * len(rows)
             starts = np.ones(len(rows), dtype=bool)
             estimates = SpeedEstimates(
                 self._layout, self._control_period, self._sensor_noise, len(rows)
             )
         else:
-            inner, reasons, samples = state.inner, list(state.reasons), list(state.samples)
+            inner, reasons, checked = state.inner, list(state.reasons), list(state.checked)
             starts = _start_flags(episode_start, len(rows))
-            estimates = state.estimates
-        checked = [
-            i
-            for i in range(len(rows))
-            if starts[i] or (samples[i] < START_SAMPLES and not reasons[i])
-        ]
-        if checked:
-            estimates = estimates.copy()  # the caller's is kept
-        for i in checked:
+            going_on = [  # stops still in their check; a start gets a new filter
+                i
+                for i in range(len(rows))
+                if not starts[i] and checked[i] < START_SAMPLES and not reasons[i]
+            ]
+            # the caller's filters are kept: copy those this call moves on
+            estimates = state.estimates.copy(going_on) if going_on or starts.any() else None
+        for i in range(len(rows)):
             start = bool(starts[i])
-            estimates.update(i, rows[i], start)
-            samples[i] = 1 if start else samples[i] + 1
-            reasons[i] = self.reason(estimates.observers[i].vehicle)
+            if start or (checked[i] < START_SAMPLES and not reasons[i]):
+                estimates.update(i, rows[i], start)
+                checked[i] = 1 if start else checked[i] + 1
+                reasons[i] = self.reason(estimates.observers[i].vehicle, first=start)
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
         braked = np.array([bool(r) for r in reasons], dtype=bool)
         if braked.any():
             action = np.array(action, copy=True)
             action.reshape(len(rows), -1)[braked] = FULL_BRAKE
         self.fail_safe = reasons[0] if reasons else ""
-        return action, FailSafeState(inner, tuple(reasons), tuple(samples), estimates)
+        if estimates is None:  # no filter moved on
+            estimates = state.estimates
+        return action, FailSafeState(inner, tuple(reasons), tuple(checked), estimates)
 
 
 @dataclass(frozen=True)
 class FailSafeState:
     """The ``state`` of a :class:`FailSafe`: the policy's own ``state`` and, per env, why its
     present stop is braked fully ("" where the policy brakes it), how many of the stop's
-    observations it has checked and its speed filter
+    observations its check has read (it stops counting, and its filter stops moving, at
+    :data:`START_SAMPLES` or when the check fails) and its speed filters
     (:class:`agents.estimation.SpeedEstimates`)."""
 
     inner: Any
     reasons: tuple[str, ...]
-    samples: tuple[int, ...]
-    estimates: Any
+    checked: tuple[int, ...]
+    estimates: SpeedEstimates
 
 
 class CommandLag:

@@ -111,6 +111,24 @@ def test_the_filter_is_designed_for_the_given_noise_not_the_env_s():
     assert estimates.observers[3].speed_variance == pytest.approx((0.02 * scale) ** 2)
 
 
+def test_a_copy_of_some_cars_shares_the_others_and_leaves_the_original_alone():
+    env = QuarterCarBrakeEnv(**SENSORS, sensor_noise=0.01)
+    estimates = SpeedEstimates(env.observation_layout, 0.004, 0.01, 3)
+    rows = [env.reset(seed=s)[0] for s in range(3)]
+    for i, row in enumerate(rows):
+        estimates.update(i, row, start=True)
+    before = [dict(vars(observer)) for observer in estimates.observers]
+    twin = estimates.copy([1])
+    assert twin.observers[0] is estimates.observers[0]
+    assert twin.observers[1] is not estimates.observers[1]
+    twin.update(1, rows[1] * 0.9)
+    twin.update(2, rows[2], start=True)  # a start replaces the filter, it does not move it
+    assert [vars(observer) for observer in estimates.observers] == before
+    assert twin.observers[1].vehicle != estimates.observers[1].vehicle
+    full = estimates.copy()
+    assert all(a is not b for a, b in zip(full.observers, estimates.observers, strict=True))
+
+
 @pytest.mark.parametrize("value", ["yes", 1, 0.0])
 def test_speed_estimate_entry_must_be_a_bool(value):
     with pytest.raises(ValueError, match=f"speed_estimate = {value!r} must be true or false"):

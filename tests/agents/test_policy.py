@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from agents import LockedWheel
-from agents.baselines import FULL_BRAKE, LOW_SPEED_REASON, NOISE_REASON, start_fail_safe_reason
+from agents.baselines import (
+    FULL_BRAKE,
+    LOW_SPEED_REASON,
+    NOISE_REASON,
+    START_SPEED,
+    start_fail_safe_reason,
+)
 from agents.policy import (
     PRETRAINED,
     PRETRAINED_DIR,
@@ -132,6 +138,20 @@ def test_outside_its_training_the_policy_brakes_fully(top_kmh, noise, v0_kmh, ex
     assert info["stopping_distance"] == locked["stopping_distance"]
 
 
+def _guarded_stop(env, guard, seed: int, v0: float):
+    """One stop from ``v0`` [m/s] on dry: the actions and the fail-safe's states."""
+    obs, _ = env.reset(seed=seed, options={"surface": "dry", "v0": v0})
+    state, start, actions, states = None, True, [], []
+    while True:
+        action, state = guard.predict(obs, state, episode_start=start)
+        start = False
+        actions.append(float(np.asarray(action).reshape(-1)[0]))
+        states.append(state)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            return np.array(actions), states
+
+
 def test_one_high_first_reading_does_not_decide_the_start():
     """From 30 km/h with noise 0.03 (σ_v 1.08 m/s) the slip cannot be resolved (σ_v > 0.1 ×
     8.3 m/s), but the first wheel-speed reading of seed 0 is 11.2 m/s, which alone would pass.
@@ -143,33 +163,70 @@ def test_one_high_first_reading_does_not_decide_the_start():
     obs, _ = env.reset(seed=0, options={"surface": "dry", "v0": 30 / 3.6})
     first = float(obs[policy.layout.index("wheel_speed")]) * policy.layout.scale("wheel_speed")
     assert start_fail_safe_reason(first, guard.speed_noise) == ""  # one reading would pass
-    actions, _, reason = _stop(env, guard, 30 / 3.6)
+    actions, states = _guarded_stop(env, guard, 0, 30 / 3.6)
     bare, _, _ = _stop(env, policy.for_env(env, fail_safe=False), 30 / 3.6)
-    assert reason == NOISE_REASON
-    decided = int(np.argmax(actions.reshape(-1) == FULL_BRAKE))
+    decided = next(k for k, state in enumerate(states) if state.reasons[0])
     assert 0 < decided < START_SAMPLES
-    np.testing.assert_array_equal(actions[:decided], bare[:decided])
+    assert states[-1].reasons == (NOISE_REASON,) and guard.fail_safe == NOISE_REASON
+    assert states[-1].checked == (decided + 1,)  # the check stopped with its failure
+    np.testing.assert_array_equal(actions[:decided], bare[:decided, 0])
     assert (actions[decided:] == FULL_BRAKE).all()
 
 
+def test_without_noise_only_the_first_reading_decides_a_low_speed():
+    """At noise 0 the estimate falls as the car brakes; a stop from just above START_SPEED is
+    still the policy's (the low-speed check is made at the first observation only), one from
+    just below it is braked fully from the start."""
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**policy.env_kwargs)
+    actions, states = _guarded_stop(env, policy.for_env(env), 0, START_SPEED + 0.05)
+    assert states[-1].reasons == ("",) and (actions < FULL_BRAKE).any()
+    actions, states = _guarded_stop(env, policy.for_env(env), 0, START_SPEED - 0.05)
+    assert states[0].reasons == (LOW_SPEED_REASON,) and (actions == FULL_BRAKE).all()
+
+
 def test_the_start_check_keeps_the_callers_state_and_ends_after_its_samples():
-    """The same state passed twice gives the same decision (the caller's filter is not
-    advanced), and after START_SAMPLES observations of a stop the check no longer runs."""
+    """The same state passed twice gives the same decision and leaves the caller's filter as
+    it was; after START_SAMPLES observations of a stop the check no longer runs."""
     policy = load_policy("full")
     env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "sensor_noise": 0.01})
     guard = policy.for_env(env)
     obs, _ = env.reset(seed=0, options={"surface": "dry", "v0": 80 / 3.6})
     _, state = guard.predict(obs, None, episode_start=True)
+    before = dict(vars(state.estimates.observers[0]))
     obs, *_ = env.step(np.array([0.5], dtype=np.float32))
     _, once = guard.predict(obs, state)
     _, twice = guard.predict(obs, state)
-    assert state.samples == (1,) and once.samples == twice.samples == (2,)
-    assert once.estimates.observers[0].vehicle == twice.estimates.observers[0].vehicle
-    assert once.estimates is not state.estimates
+    assert vars(state.estimates.observers[0]) == before  # the caller's filter did not move
+    assert once.estimates.observers[0] is not twice.estimates.observers[0]
+    assert vars(once.estimates.observers[0]) == vars(twice.estimates.observers[0]) != before
+    assert state.checked == (1,) and once.checked == twice.checked == (2,)
     for _ in range(2 * START_SAMPLES):
         obs, *_ = env.step(np.array([0.5], dtype=np.float32))
         _, state = guard.predict(obs, state)
-    assert state.samples == (START_SAMPLES,) and state.reasons == ("",)
+    assert state.checked == (START_SAMPLES,) and state.reasons == ("",)
+
+
+def test_the_start_check_runs_per_row_with_staggered_starts():
+    """In a batch, a row's episode start restarts its check and filter alone; a state of
+    another batch size starts every row anew."""
+    policy = load_policy("full")
+    env = QuarterCarBrakeEnv(**{**policy.env_kwargs, "sensor_noise": 0.01})
+    guard = policy.for_env(env)
+    rows = np.stack([env.reset(seed=s, options={"v0": 80 / 3.6})[0] for s in range(2)])
+    _, state = guard.predict(rows, None, episode_start=np.array([True, True]))
+    for _ in range(START_SAMPLES + 1):
+        _, state = guard.predict(rows, state, episode_start=np.array([False, False]))
+    assert state.checked == (START_SAMPLES, START_SAMPLES)
+    kept = state.estimates.observers[0]
+    _, restarted = guard.predict(rows, state, episode_start=np.array([False, True]))
+    assert restarted.checked == (START_SAMPLES, 1)
+    assert restarted.estimates.observers[0] is kept  # a finished check's filter is not copied
+    assert restarted.estimates.observers[1].vehicle == pytest.approx(
+        float(rows[1, policy.layout.index("wheel_speed")]) * policy.layout.scale("wheel_speed")
+    )
+    _, wider = guard.predict(np.concatenate([rows, rows[:1]]), restarted)
+    assert wider.checked == (1, 1, 1) and len(wider.estimates) == 3
 
 
 @pytest.mark.parametrize("period", [0.0, -0.004, float("inf"), float("nan")])
