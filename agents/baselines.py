@@ -233,8 +233,9 @@ def start_fail_safe_reason(reference_speed: float, speed_noise: float) -> str:
     START_SPEED [m/s] (too short for a cycle to pay), or the per-sample wheel-speed noise σ_v
     (``speed_noise`` [m/s]) exceeds START_RESOLUTION × the speed estimate ``reference_speed``
     [m/s] (the slip cannot be resolved at this speed: :func:`resolution_fail_safe_reason`).
-    The start check of :class:`RuleBasedABS` and of a trained policy's fail-safe
-    (:class:`agents.policy.FailSafe`)."""
+    The start check of :class:`RuleBasedABS` and, at a stop's first observation, of a trained
+    policy's fail-safe (:class:`agents.policy.FailSafe`, which repeats the resolution check on
+    the next ones)."""
     if reference_speed < START_SPEED:
         return LOW_SPEED_REASON
     return resolution_fail_safe_reason(reference_speed, speed_noise)

@@ -100,8 +100,8 @@ class SpeedEstimates:
 
     def copy(self, cars: Iterable[int] | None = None) -> SpeedEstimates:
         """A copy with the same filters in the same state: independent ones, or with ``cars``
-        only those cars' (the others shared with this one, for a caller that updates none but
-        ``cars`` in the copy)."""
+        only those cars' (the others shared with this one, for a caller that moves no other
+        car's filter on in the copy; starting one, ``update(..., start=True)``, replaces it)."""
         twin = copy.copy(self)
         if cars is None:
             twin.observers = [copy.copy(observer) for observer in self.observers]

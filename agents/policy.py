@@ -283,11 +283,12 @@ class FailSafe:
     :class:`agents.LockedWheel`) from the first check that fails to the end of the stop, with
     the reason in :attr:`fail_safe`, when
 
-    * the rule-based ABS would not cycle either (:func:`agents.baselines.
-      start_fail_safe_reason`): at the first observation v̂ (there the reading) below
-      START_SPEED, or at any of the first :data:`START_SAMPLES` σ_v > START_RESOLUTION v̂ (the
-      slip cannot be resolved at this speed). The rule-based ABS makes both checks at its first
-      observation only; repeating the second on the refined v̂ keeps one reading far off from
+    * the rule-based ABS's start checks fail, the second repeated on the refined v̂: at the
+      first observation v̂ (there the reading) below START_SPEED
+      (:func:`agents.baselines.start_fail_safe_reason`), or at any of the first
+      :data:`START_SAMPLES` σ_v > START_RESOLUTION v̂ (the slip cannot be resolved at this
+      speed; :func:`agents.baselines.resolution_fail_safe_reason`). The rule-based ABS makes
+      both at its first observation only; repeating the second keeps one reading far off from
       deciding it, and so this fail-safe brakes fully some stops that the rule-based ABS
       cycles;
     * the env's noise exceeds the largest the policy was trained with, in m/s on the wheel
@@ -300,7 +301,8 @@ class FailSafe:
     runs on every observation (so that its state is the one it has without the fail-safe) and
     its action is returned as it is.
     Takes one env's observations or a batch (one decision per row). Its ``state`` is a
-    :class:`FailSafeState`, the policy's own and the decisions; pass it back at every step: a
+    :class:`FailSafeState`, the policy's own, the decisions, the counts of checked
+    observations and the speed filters; pass it back at every step: a
     None ``state`` (or one of another batch size) starts a stop in every row, an
     ``episode_start`` in its rows.
 
@@ -328,9 +330,8 @@ class FailSafe:
         self._layout = layout
         self._sensor_noise = float(sensor_noise)
         self._control_period = float(control_period)
-        self._wheel_scale = layout.scale("wheel_speed")
         #: σ_v of the env's wheel-speed channel, per sample [m/s].
-        self.speed_noise = float(sensor_noise) * self._wheel_scale
+        self.speed_noise = float(sensor_noise) * layout.scale("wheel_speed")
         # the same noise computed from two layouts may differ in the last bit
         tolerance = 1.0 + 1e-9
         #: Whether the env's noise is beyond the policy's training.
@@ -361,6 +362,7 @@ class FailSafe:
             estimates = SpeedEstimates(
                 self._layout, self._control_period, self._sensor_noise, len(rows)
             )
+            going_on: list[int] = []
         else:
             inner, reasons, checked = state.inner, list(state.reasons), list(state.checked)
             starts = _start_flags(episode_start, len(rows))
@@ -369,22 +371,20 @@ class FailSafe:
                 for i in range(len(rows))
                 if not starts[i] and checked[i] < START_SAMPLES and not reasons[i]
             ]
-            # the caller's filters are kept: copy those this call moves on
-            estimates = state.estimates.copy(going_on) if going_on or starts.any() else None
-        for i in range(len(rows)):
+            estimates = state.estimates
+            if going_on or starts.any():  # the caller's filters are kept: copy those moved on
+                estimates = estimates.copy(going_on)
+        for i in [*np.flatnonzero(starts).tolist(), *going_on]:
             start = bool(starts[i])
-            if start or (checked[i] < START_SAMPLES and not reasons[i]):
-                estimates.update(i, rows[i], start)
-                checked[i] = 1 if start else checked[i] + 1
-                reasons[i] = self.reason(estimates.observers[i].vehicle, first=start)
+            estimates.update(i, rows[i], start)
+            checked[i] = 1 if start else checked[i] + 1
+            reasons[i] = self.reason(estimates.observers[i].vehicle, first=start)
         action, inner = self.predictor.predict(obs, inner, episode_start, deterministic)
         braked = np.array([bool(r) for r in reasons], dtype=bool)
         if braked.any():
             action = np.array(action, copy=True)
             action.reshape(len(rows), -1)[braked] = FULL_BRAKE
         self.fail_safe = reasons[0] if reasons else ""
-        if estimates is None:  # no filter moved on
-            estimates = state.estimates
         return action, FailSafeState(inner, tuple(reasons), tuple(checked), estimates)
 
 

@@ -166,7 +166,7 @@ def test_one_high_first_reading_does_not_decide_the_start():
     actions, states = _guarded_stop(env, guard, 0, 30 / 3.6)
     bare, _, _ = _stop(env, policy.for_env(env, fail_safe=False), 30 / 3.6)
     decided = next(k for k, state in enumerate(states) if state.reasons[0])
-    assert 0 < decided < START_SAMPLES
+    assert decided == 1  # the second observation
     assert states[-1].reasons == (NOISE_REASON,) and guard.fail_safe == NOISE_REASON
     assert states[-1].checked == (decided + 1,)  # the check stopped with its failure
     np.testing.assert_array_equal(actions[:decided], bare[:decided, 0])
@@ -180,6 +180,8 @@ def test_without_noise_only_the_first_reading_decides_a_low_speed():
     policy = load_policy("full")
     env = QuarterCarBrakeEnv(**policy.env_kwargs)
     actions, states = _guarded_stop(env, policy.for_env(env), 0, START_SPEED + 0.05)
+    estimates = [state.estimates.observers[0].vehicle for state in states[:START_SAMPLES]]
+    assert min(estimates) < START_SPEED  # a check on the estimate would have fired
     assert states[-1].reasons == ("",) and (actions < FULL_BRAKE).any()
     actions, states = _guarded_stop(env, policy.for_env(env), 0, START_SPEED - 0.05)
     assert states[0].reasons == (LOW_SPEED_REASON,) and (actions == FULL_BRAKE).all()
@@ -205,6 +207,8 @@ def test_the_start_check_keeps_the_callers_state_and_ends_after_its_samples():
         obs, *_ = env.step(np.array([0.5], dtype=np.float32))
         _, state = guard.predict(obs, state)
     assert state.checked == (START_SAMPLES,) and state.reasons == ("",)
+    obs, *_ = env.step(np.array([0.5], dtype=np.float32))
+    assert guard.predict(obs, state)[1].estimates is state.estimates  # nothing moves on
 
 
 def test_the_start_check_runs_per_row_with_staggered_starts():
