@@ -83,6 +83,14 @@ class DistillationConfig:
     #: A student that reads the slip from noisy sensors follows the hold labels (the present
     #: torque corrected by the slip error) where λ* is large, but not on snow and ice
     teacher_hold_above: float | None = None
+    #: how far past full braking (the action bound +1) the actor's mean may go where the
+    #: teacher's label is full braking, in the actor's fit: a label of +1 is met by any mean in
+    #: [1, 1 + m] (the env clips the action to 1); above the zone the error counts from 1 + m.
+    #: 0 (the default): the squared error on both sides, which pulls the mean inside the bound
+    #: where the teacher brakes fully: under the log mapping 0.98 instead of 1 is 1920 Nm
+    #: instead of 2000 (4 % of the deceleration where the brake, not the tyre, limits it, as
+    #: at μ_n 1.5). ``.inf``: any mean ≥ 1 meets it. A release label (−1) stays two-sided
+    full_braking_margin: float = 0.0
 
     def check_groups(self, groups: int) -> None:
         """``ValueError`` unless the ``envs`` divide evenly into ``groups`` groups of randomised
@@ -116,6 +124,12 @@ class DistillationConfig:
                     raise ValueError(f"distill: gamma = {value!r} must lie in (0, 1]")
                 continue
             if f.name in ("final_learning_rate", "teacher_hold_above") and value is None:
+                continue
+            if f.name == "full_braking_margin":
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                    raise ValueError(
+                        f"distill: full_braking_margin = {value!r} must be a number ≥ 0 (or .inf)"
+                    )
                 continue
             if f.name == "weighting":
                 if value not in WEIGHTINGS:
@@ -174,6 +188,20 @@ def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
     return np.clip(mean.cpu().numpy(), -1.0, 1.0)
 
 
+def label_error(prediction: Any, label: Any, full_braking_margin: float = 0.0) -> Any:
+    """The fit's error of the actor's mean ``prediction`` on the teacher's ``label`` (torch
+    tensors of one shape): prediction − label, but where the label is full braking (+1) with
+    a ``full_braking_margin`` m > 0, zero for a prediction in [1, 1 + m] and counted from
+    1 + m above it (m = inf: any prediction ≥ 1 meets the label)."""
+    import torch
+
+    error = prediction - label
+    if full_braking_margin <= 0.0:
+        return error
+    past = prediction - torch.clamp(prediction, 1.0, 1.0 + full_braking_margin)
+    return torch.where(label >= 1.0, past, error)
+
+
 def _least_squares(
     params: list[Any],
     predict: Any,
@@ -182,9 +210,11 @@ def _least_squares(
     config: DistillationConfig,
     seed: int,
     weights: np.ndarray | None = None,
+    full_braking_margin: float = 0.0,
 ) -> float:
     """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
-    squared error (each sample's error times ``weights``, when given). With
+    squared error (each sample's error times ``weights``, when given), the error by
+    :func:`label_error` with ``full_braking_margin``. With
     ``config.final_learning_rate`` the rate falls from ``config.learning_rate`` to it along a
     cosine over the fit's mini-batches (reaching it at the last one; a fit of a single
     mini-batch runs at ``config.learning_rate``)."""
@@ -209,7 +239,7 @@ def _least_squares(
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]
-            squared = (predict(xs[index]) - ys[index]) ** 2
+            squared = label_error(predict(xs[index]), ys[index], full_braking_margin) ** 2
             loss = torch.mean(squared if ws is None else ws[index] * squared)
             optimizer.zero_grad()
             loss.backward()
@@ -230,7 +260,8 @@ def _fit(
     seed: int,
     weights: np.ndarray | None = None,
 ) -> float:
-    """(Weighted) least squares of the actor's mean action on the teacher's."""
+    """(Weighted) least squares of the actor's mean action on the teacher's (with
+    ``config.full_braking_margin`` past full braking)."""
 
     def mean_action(obs: Any) -> Any:
         features = policy.extract_features(obs, policy.pi_features_extractor)
@@ -241,7 +272,10 @@ def _fit(
         *policy.mlp_extractor.policy_net.parameters(),
         *policy.action_net.parameters(),
     ]
-    return _least_squares(params, mean_action, x, y, config, seed, weights)
+    margin = config.full_braking_margin
+    return _least_squares(
+        params, mean_action, x, y, config, seed, weights, full_braking_margin=margin
+    )
 
 
 def _fit_critic(

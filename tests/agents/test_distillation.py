@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
 import torch
+import yaml
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -17,6 +19,7 @@ from agents.distillation import (
     _least_squares,
     _student_actions,
     distill,
+    label_error,
 )
 from agents.estimation import SpeedEstimateObservation, VecSpeedEstimate
 from qcar_gym.envs import QuarterCarBrakeEnv
@@ -103,6 +106,10 @@ def test_distillation_with_speed_estimates_on_the_sensors():
             {"teacher_hold_above": 0.5, "teacher_reference": "hold"},
             "needs teacher_reference = 'integral', not 'hold'",
         ),
+        ({"full_braking_margin": -0.1}, "full_braking_margin = -0.1 must be a number ≥ 0"),
+        ({"full_braking_margin": True}, "full_braking_margin = True must be a number ≥ 0"),
+        ({"full_braking_margin": "wide"}, "full_braking_margin = 'wide' must be a number ≥ 0"),
+        ({"full_braking_margin": math.nan}, "full_braking_margin = nan must be a number ≥ 0"),
         ("yes", "must be a mapping"),
     ],
 )
@@ -118,6 +125,9 @@ def test_absent_or_true_settings():
     assert DistillationConfig.from_entry({"rounds": 2}).rounds == 2
     assert DistillationConfig().teacher_reference == "integral"
     assert DistillationConfig.from_entry({"teacher_reference": "hold"}).teacher_reference == "hold"
+    assert DistillationConfig().full_braking_margin == 0.0
+    entry = yaml.safe_load("{full_braking_margin: .inf}")  # as a hyperparameter file writes it
+    assert DistillationConfig.from_entry(entry).full_braking_margin == math.inf
 
 
 def test_final_learning_rate_anneals_a_fit(monkeypatch):
@@ -162,6 +172,69 @@ def test_weights_decide_what_the_fit_matches():
         fitted[name] = float(weight.detach()[0])
     assert fitted["none"] == pytest.approx(2.0, abs=0.01)
     assert fitted["first"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_label_error_past_full_braking():
+    """``full_braking_margin`` m: at a label of +1 a prediction in [1, 1 + m] has no error,
+    one above counts from 1 + m, one below as before; a label of −1 and inside labels keep
+    the plain difference; m = 0 is the plain difference everywhere."""
+    prediction = torch.tensor([0.9, 1.0, 1.04, 1.2, -0.9, -1.2, 0.7, 1.2])
+    label = torch.tensor([1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 0.5, 0.5])
+    expected = [-0.1, 0.0, 0.0, 0.15, 0.1, -0.2, 0.2, 0.7]
+    assert label_error(prediction, label, 0.05).tolist() == pytest.approx(expected, abs=1e-6)
+    unbounded = [-0.1, 0.0, 0.0, 0.0, 0.1, -0.2, 0.2, 0.7]
+    assert label_error(prediction, label, math.inf).tolist() == pytest.approx(unbounded, abs=1e-6)
+    assert torch.equal(label_error(prediction, label), prediction - label)
+
+
+def test_a_full_braking_margin_lets_the_fit_past_a_saturated_label():
+    """A line fitted to labels 0, 1, 1 at inputs 0, 1, 2 (the teacher brakes fully at the
+    last two): the two-sided squared error leaves it inside the bound at the first saturated
+    input (2/3 instead of 1), as a policy that brakes at 0.98 where its teacher brakes fully;
+    with an infinite margin it passes through the first two labels and past the bound at the
+    third (met there). Labels of 0, −1, −1 and labels inside the bounds are fitted as
+    before."""
+    x = np.array([[0.0], [1.0], [2.0]], dtype=np.float32)
+    config = DistillationConfig(epochs=2000, batch_size=3, learning_rate=0.05)
+
+    def fitted(y: np.ndarray, margin: float) -> np.ndarray:
+        slope, offset = torch.nn.Parameter(torch.zeros(1)), torch.nn.Parameter(torch.zeros(1))
+        _least_squares(
+            [slope, offset],
+            lambda t: t * slope + offset,
+            x,
+            y,
+            config,
+            0,
+            full_braking_margin=margin,
+        )
+        return x[:, 0] * float(slope.detach()[0]) + float(offset.detach()[0])
+
+    top = np.array([[0.0], [1.0], [1.0]], dtype=np.float32)
+    assert fitted(top, 0.0)[1] == pytest.approx(2.0 / 3.0, abs=0.01)  # slope 1/2, offset 1/6
+    up = fitted(top, math.inf)
+    assert up[:2] == pytest.approx([0.0, 1.0], abs=0.01) and up[2] > 1.5  # the third label met
+    for y in (-top, np.array([[0.0], [0.5], [0.5]], dtype=np.float32)):
+        assert fitted(y, math.inf) == pytest.approx(fitted(y, 0.0))
+
+
+def test_the_full_braking_margin_reaches_the_actor_fit(monkeypatch):
+    """``distill`` passes ``full_braking_margin`` to the actor's fit, not to the critic's."""
+    seen: list[float] = []
+    original = _least_squares
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs.get("full_braking_margin", 0.0))
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr("agents.distillation._least_squares", recording)
+    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
+    config = DistillationConfig(
+        rounds=2, steps=1000, envs=2, epochs=1, batch_size=128, full_braking_margin=0.25
+    )
+    distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
+    assert seen == [0.25, 0.25, 0.0]  # the actor's fit in each round, then the critic's
 
 
 def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
@@ -266,24 +339,20 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
 def test_the_shipped_files_choose_their_teachers():
     """ppo.yml distils the stateless oracle, ppo_sensors.yml that one on dry and wet and the PI
     on snow and ice (README: why)."""
-    import yaml
-
     from agents.training import HYPERPARAMS_DIR
 
-    def teacher(name: str) -> tuple[str, float | None]:
+    def teacher(name: str) -> tuple[str, float | None, float]:
         entry = yaml.safe_load((HYPERPARAMS_DIR / name).read_text())["qcar-gym"]["distill"]
         config = DistillationConfig.from_entry(entry)
-        return config.teacher_reference, config.teacher_hold_above
+        return config.teacher_reference, config.teacher_hold_above, config.full_braking_margin
 
-    assert teacher("ppo.yml") == ("hold", None)
-    assert teacher("ppo_sensors.yml") == ("integral", 0.45)
+    assert teacher("ppo.yml") == ("hold", None, 0.0)
+    assert teacher("ppo_sensors.yml") == ("integral", 0.45, 0.0)
 
 
 def test_the_envs_must_divide_into_the_randomized_groups(tmp_path):
     """With fewer distillation envs than groups (or a share that does not divide), some groups
     would record no stops: refused by distill() and by a run's config before any file."""
-    import yaml
-
     from agents.experiment.config import RunConfig
 
     DistillationConfig(envs=32).check_groups(32)
