@@ -87,9 +87,10 @@ class DistillationConfig:
     #: teacher's label is full braking, in the actor's fit: a label of +1 is met by any mean in
     #: [1, 1 + m] (the env clips the action to 1); above the zone the error counts from 1 + m.
     #: 0 (the default): the squared error on both sides, which pulls the mean inside the bound
-    #: where the teacher brakes fully: under the log mapping 0.98 instead of 1 is 1920 Nm
+    #: where the teacher brakes fully: under the log mapping 0.985 instead of 1 is 1920 Nm
     #: instead of 2000 (4 % of the deceleration where the brake, not the tyre, limits it, as
-    #: at μ_n 1.5). ``.inf``: any mean ≥ 1 meets it. A release label (−1) stays two-sided
+    #: at μ_n 1.5). m is in action units; ``.inf``: any mean ≥ 1 meets it. A release label
+    #: (−1) stays two-sided
     full_braking_margin: float = 0.0
 
     def check_groups(self, groups: int) -> None:
@@ -188,11 +189,12 @@ def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
     return np.clip(mean.cpu().numpy(), -1.0, 1.0)
 
 
-def label_error(prediction: Any, label: Any, full_braking_margin: float = 0.0) -> Any:
+def _label_error(prediction: Any, label: Any, full_braking_margin: float = 0.0) -> Any:
     """The fit's error of the actor's mean ``prediction`` on the teacher's ``label`` (torch
-    tensors of one shape): prediction − label, but where the label is full braking (+1) with
-    a ``full_braking_margin`` m > 0, zero for a prediction in [1, 1 + m] and counted from
-    1 + m above it (m = inf: any prediction ≥ 1 meets the label)."""
+    tensors of one shape, actions in [-1, 1] units): prediction − label, but where the label
+    is full braking (+1) with a ``full_braking_margin`` m > 0, zero for a prediction in
+    [1, 1 + m] and counted from 1 + m above it (m = inf: any prediction ≥ 1 meets the label).
+    m ≤ 0 gives the plain difference; the config refuses a negative or NaN m."""
     import torch
 
     error = prediction - label
@@ -214,7 +216,7 @@ def _least_squares(
 ) -> float:
     """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
     squared error (each sample's error times ``weights``, when given), the error by
-    :func:`label_error` with ``full_braking_margin``. With
+    ``_label_error`` with ``full_braking_margin``. With
     ``config.final_learning_rate`` the rate falls from ``config.learning_rate`` to it along a
     cosine over the fit's mini-batches (reaching it at the last one; a fit of a single
     mini-batch runs at ``config.learning_rate``)."""
@@ -239,7 +241,7 @@ def _least_squares(
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]
-            squared = label_error(predict(xs[index]), ys[index], full_braking_margin) ** 2
+            squared = _label_error(predict(xs[index]), ys[index], full_braking_margin) ** 2
             loss = torch.mean(squared if ws is None else ws[index] * squared)
             optimizer.zero_grad()
             loss.backward()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import math
 
@@ -16,10 +17,10 @@ import qcar_gym
 from agents.baselines import OracleSlipController
 from agents.distillation import (
     DistillationConfig,
+    _label_error,
     _least_squares,
     _student_actions,
     distill,
-    label_error,
 )
 from agents.estimation import SpeedEstimateObservation, VecSpeedEstimate
 from qcar_gym.envs import QuarterCarBrakeEnv
@@ -181,10 +182,10 @@ def test_label_error_past_full_braking():
     prediction = torch.tensor([0.9, 1.0, 1.04, 1.2, -0.9, -1.2, 0.7, 1.2])
     label = torch.tensor([1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 0.5, 0.5])
     expected = [-0.1, 0.0, 0.0, 0.15, 0.1, -0.2, 0.2, 0.7]
-    assert label_error(prediction, label, 0.05).tolist() == pytest.approx(expected, abs=1e-6)
+    assert _label_error(prediction, label, 0.05).tolist() == pytest.approx(expected, abs=1e-6)
     unbounded = [-0.1, 0.0, 0.0, 0.0, 0.1, -0.2, 0.2, 0.7]
-    assert label_error(prediction, label, math.inf).tolist() == pytest.approx(unbounded, abs=1e-6)
-    assert torch.equal(label_error(prediction, label), prediction - label)
+    assert _label_error(prediction, label, math.inf).tolist() == pytest.approx(unbounded, abs=1e-6)
+    assert torch.equal(_label_error(prediction, label), prediction - label)
 
 
 def test_a_full_braking_margin_lets_the_fit_past_a_saturated_label():
@@ -222,9 +223,12 @@ def test_the_full_braking_margin_reaches_the_actor_fit(monkeypatch):
     """``distill`` passes ``full_braking_margin`` to the actor's fit, not to the critic's."""
     seen: list[float] = []
     original = _least_squares
+    signature = inspect.signature(original)
 
     def recording(*args, **kwargs):
-        seen.append(kwargs.get("full_braking_margin", 0.0))
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        seen.append(bound.arguments["full_braking_margin"])
         return original(*args, **kwargs)
 
     monkeypatch.setattr("agents.distillation._least_squares", recording)
@@ -234,7 +238,9 @@ def test_the_full_braking_margin_reaches_the_actor_fit(monkeypatch):
         rounds=2, steps=1000, envs=2, epochs=1, batch_size=128, full_braking_margin=0.25
     )
     distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
-    assert seen == [0.25, 0.25, 0.0]  # the actor's fit in each round, then the critic's
+    # round 0 (the teacher drives): the actor's fit; round 1 (the student drives): the actor's,
+    # then the critic's, fitted once a stop of the round has finished (seeded: the same stops)
+    assert seen == [0.25, 0.25, 0.0]
 
 
 def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
