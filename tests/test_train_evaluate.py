@@ -336,8 +336,8 @@ def _slice(tmp_path, controllers: str, *conditions: str) -> tuple[dict, list, di
 @pytest.mark.slow
 def test_shipped_policy_meets_its_bars_on_a_slice_of_the_grid(tmp_path):
     """The full-observation policy (README: the full grid and the bars of issue 10): against
-    the rule-based ABS no worse on any surface and shorter in ≥ 85 % of the cells (README: 91 %
-    of the grid's, 14 of these 16)."""
+    the rule-based ABS no worse on any surface and shorter in ≥ 85 % of the cells (README: 94 %
+    of the grid's, 15 of these 16)."""
     cells, rows, r13h = _slice(tmp_path, "policy,locked,rule_based")
     for key, distances in cells.items():
         assert distances["policy"] < distances["locked"], key
@@ -407,7 +407,7 @@ def test_shipped_sensors_policy_meets_the_issue_bar_under_noise_and_lag(sensors_
 @pytest.mark.slow
 def test_shipped_sensors_policy_is_no_worse_than_the_rule_based_abs_per_surface(sensors_slice):
     """Issue 10: per surface no worse than the rule-based ABS, both with noise 0.01 and a 10 ms
-    lag (README: on the grid dry 1.054 against 1.057, ice 1.053 against 1.088)."""
+    lag (README: on the grid dry 1.053 against 1.057, ice 1.052 against 1.091)."""
     _, rows, _ = sensors_slice
     policy, abs_ = _surface_means(rows, "policy_sensors"), _surface_means(rows, "rule_based")
     for surface in policy:

@@ -343,8 +343,9 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
 
 
 def test_the_shipped_files_choose_their_teachers():
-    """ppo.yml distils the stateless oracle, ppo_sensors.yml that one on dry and wet and the PI
-    on snow and ice (README: why)."""
+    """ppo.yml distils the stateless oracle with a label of full braking met by any mean in
+    [1, 2], ppo_sensors.yml that oracle on dry and wet and the PI on snow and ice, with the
+    squared error at full braking (README: why)."""
     from agents.training import HYPERPARAMS_DIR
 
     def teacher(name: str) -> tuple[str, float | None, float]:
@@ -352,7 +353,7 @@ def test_the_shipped_files_choose_their_teachers():
         config = DistillationConfig.from_entry(entry)
         return config.teacher_reference, config.teacher_hold_above, config.full_braking_margin
 
-    assert teacher("ppo.yml") == ("hold", None, 0.0)
+    assert teacher("ppo.yml") == ("hold", None, 1.0)
     assert teacher("ppo_sensors.yml") == ("integral", 0.45, 0.0)
 
 
