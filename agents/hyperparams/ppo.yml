@@ -19,8 +19,9 @@
 #   from 1e-3 to 1e-5, and every stop weighs the same in the actor's, not every step: a dry
 #   stop is 10 × shorter than an icy one; where the oracle brakes fully, any actor mean in
 #   [1, 2] meets its label, `full_braking_margin: 1.0`, since the env clips the action at 1:
-#   with the squared error the fit held the mean near 0.985, about 1920 Nm instead of 2000,
-#   where full braking is best, at μ_n 1.5), then PPO fine-tunes it on the env's reward with a
+#   with the plain squared error the policy shipped before held its action near 0.985, about
+#   1920 Nm instead of 2000, where full braking is best, at μ_n 1.5; across seeds no gain
+#   beyond the grid, README), then PPO fine-tunes it on the env's reward with a
 #   small learning rate and the observation normaliser frozen at the distilled statistics;
 # * robustness: the 128 cars are 8 groups of sensor noise 0 / 0.01 / 0.02 / 0.03 × actuator lag
 #   2 / 10 ms (`randomize`); the nominal env (validation, evaluation) has a 2 ms lag and no
