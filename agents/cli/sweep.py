@@ -87,7 +87,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=parse_seeds,
         help="comma list: one seed (default 0) for a search; several: a multi-seed study",
     )
-    add("--address", help="Ray cluster to join: auto or HOST:PORT (default: a local Ray)")
+    add(
+        "--address",
+        help="Ray cluster to join: auto, HOST:PORT or ray://HOST:PORT (default: $RAY_ADDRESS if "
+        "set, else a new local Ray)",
+    )
     add("--resume", action="store_true", help="continue the interrupted sweep in --out")
     add("--n-envs", type=int, help="cars per trial (default: n_envs of the YAML)")
     add("--eval-freq", type=int, help="env steps between validations (default: timesteps/10)")

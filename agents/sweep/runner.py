@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import signal
 import socket
 import threading
@@ -360,6 +361,9 @@ def write_outputs(settings: SweepSettings, out: Path, rows: list[TrialRow]) -> S
 # --- the sweep ---------------------------------------------------------------------------------
 #: How long a ``HOST:PORT`` address is given to accept a connection [s].
 PROBE_TIMEOUT = 5.0
+#: The environment variable of a Ray cluster's address (Ray's own name), read when the
+#: sweep is given no address.
+RAY_ADDRESS_VARIABLE = "RAY_ADDRESS"
 
 
 def _probe(address: str) -> None:
@@ -379,16 +383,28 @@ def _probe(address: str) -> None:
 
 @contextlib.contextmanager
 def _ray(address: str | None) -> Iterator[None]:
-    """Ray for the sweep: the caller's if it is running, else a connection to ``address``, else
-    an embedded local Ray (every CPU of this machine) that is shut down afterwards."""
+    """Ray for the sweep: the caller's if it is running, else a connection to ``address`` (or,
+    without one, to the ``RAY_ADDRESS`` environment variable's), else a new embedded local Ray
+    (every CPU of this machine) that is shut down afterwards.
+
+    The embedded Ray is asked for by ``address="local"``: a plain ``ray.init()`` would first
+    join the latest Ray started on this machine (``/tmp/ray/ray_current_cluster``), and after
+    that Ray was killed (``kill -9``, a crashed test) the file stays and the sweep waited on a
+    dead head for ever."""
     if ray.is_initialized():
         yield
         return
+    address = address or os.environ.get(RAY_ADDRESS_VARIABLE) or None
     if address:
         _probe(address)
         ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
     else:
-        ray.init(include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
+        ray.init(
+            address="local",
+            include_dashboard=False,
+            logging_level=logging.WARNING,
+            log_to_driver=False,
+        )
     try:
         yield
     finally:
@@ -424,8 +440,10 @@ def run_sweep(
 ) -> SweepOutcome:
     """Run (or, with ``resume``, continue) the sweep ``settings`` in the folder ``out``.
 
-    ``address``: a Ray cluster (``auto``, ``HOST:PORT``, ``ray://...``); None: an embedded
-    local Ray, started and stopped here (a Ray this process already runs is used as it is).
+    ``address``: a Ray cluster (``auto``, ``HOST:PORT``, ``ray://...``); None: the cluster of
+    the ``RAY_ADDRESS`` environment variable if it is set, else a new embedded local Ray,
+    started and stopped here, never the last Ray started on this machine (a Ray this process
+    already runs is used as it is).
     A new sweep writes ``sweep.json`` once Ray runs; a resume needs the folder's (pass its
     settings, :func:`agents.sweep.settings.recorded_settings`). Returns when every trial ended or a
     signal stopped the sweep, after writing the outputs. ``trainable(config, settings)`` runs a

@@ -13,9 +13,12 @@ import csv
 import json
 import math
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -248,3 +251,35 @@ def test_ctrl_c_keeps_the_finished_trial_and_resume_does_not_repeat_it(tmp_path)
     for again in out.glob(f"tune/trial_{finished}/checkpoint_*"):
         assert (again / "config.json").read_text() == run_record, "not trained again"
     assert yaml.safe_load((out / "best.yml").read_text())
+
+
+def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep(tmp_path):
+    """A Ray killed with SIGKILL leaves ``<ray temp>/ray_current_cluster`` naming its dead
+    head; a plain ``ray.init()`` joins that and waits for ever. The sweep's Ray starts anew."""
+    with socket.socket() as probe:  # a port where nothing listens
+        probe.bind(("127.0.0.1", 0))
+        dead = f"127.0.0.1:{probe.getsockname()[1]}"
+    temp = Path(tempfile.mkdtemp(prefix="qr", dir="/tmp"))  # short: Ray's socket paths
+    try:
+        (temp / "ray").mkdir()
+        (temp / "ray" / "ray_current_cluster").write_text(dead)
+        environment = {**os.environ, "RAY_TMPDIR": str(temp)}
+        environment.pop("RAY_ADDRESS", None)
+        script = (
+            "import ray\n"
+            "from agents.sweep.runner import _ray\n"
+            "with _ray(None):\n"
+            "    print('CPUs', ray.cluster_resources()['CPU'])\n"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", script],
+            cwd=ROOT,
+            env=environment,
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["CPUs", f"{float(os.cpu_count() or 1)}"]

@@ -19,11 +19,12 @@ import yaml
 pytest.importorskip("ray")
 
 import qcar_gym
-from agents.sweep import SweepSettings, trainable
+from agents.sweep import SweepSettings, runner, trainable
 from agents.sweep.runner import (
     _error_text,
     _order,
     _probe,
+    _ray,
     _scheduler,
     _searcher,
     _sigterm_as_sigint,
@@ -193,6 +194,40 @@ def test_an_address_is_probed_before_ray_is_asked():
         server.bind(("127.0.0.1", 0))
         server.listen()
         _probe(f"127.0.0.1:{server.getsockname()[1]}")
+
+
+@pytest.fixture
+def ray_calls(monkeypatch) -> list[dict]:
+    """Every ``ray.init`` call of :func:`_ray` as its keyword arguments; no Ray starts."""
+    calls: list[dict] = []
+    monkeypatch.setattr(runner.ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(runner.ray, "init", lambda **kwargs: calls.append(kwargs))
+    monkeypatch.setattr(runner.ray, "shutdown", lambda: None)
+    monkeypatch.delenv(runner.RAY_ADDRESS_VARIABLE, raising=False)
+    return calls
+
+
+def test_without_an_address_a_new_local_ray_starts_not_the_last_one_of_the_machine(ray_calls):
+    with _ray(None):
+        pass
+    assert [call["address"] for call in ray_calls] == ["local"]
+
+
+def test_ray_address_in_the_environment_is_the_cluster_without_an_address(ray_calls, monkeypatch):
+    monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, "127.0.0.1:1")
+    with pytest.raises(ConnectionError, match=r"nothing answers at 127\.0\.0\.1:1"), _ray(None):
+        pass
+    assert ray_calls == []  # probed before Ray is asked
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        address = f"127.0.0.1:{server.getsockname()[1]}"
+        monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, address)
+        with _ray(None):
+            pass
+        with _ray("ray://head:10001"):  # an address given wins over the environment's
+            pass
+    assert [call["address"] for call in ray_calls] == [address, "ray://head:10001"]
 
 
 def test_sigterm_stops_the_sweep_as_ctrl_c_does():
