@@ -151,8 +151,9 @@ def test_a_folder_in_use_is_refused(tmp_path, capsys, tiny):
 @pytest.mark.parametrize(
     ("address", "message"),
     [
-        ("127.0.0.1:1", "cannot reach the Ray cluster at --address 127.0.0.1:1: nothing answers"),
-        ("headnode", "--address 'headnode': allowed auto, HOST:PORT or ray://HOST:PORT"),
+        ("127.0.0.1:1", "cannot reach the Ray cluster: nothing answers at --address 127.0.0.1:1"),
+        ("headnode", "--address 'headnode': allowed auto, local, HOST:PORT or ray://HOST:PORT"),
+        ("http://127.0.0.1:8265", "--address 'http://127.0.0.1:8265': allowed auto, local,"),
     ],
 )
 def test_an_address_where_no_cluster_answers_is_refused_at_once(

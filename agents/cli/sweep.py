@@ -8,7 +8,8 @@ is the default configuration) on an embedded local Ray, each trial as ``train.py
 --hyperparams``), ``best/`` (for ``evaluate.py --model``) and ``objective.png`` to ``--out``
 (``--help`` lists the files). ``--seeds 0,1,2,3,4`` trains the ``--hyperparams`` configuration
 once per seed instead and reports the interquartile mean of d/d_ideal with its 95 % bootstrap
-interval. ``--address auto`` (or ``HOST:PORT``) runs the trials on a running Ray cluster.
+interval. ``--address auto`` (or ``HOST:PORT``, or a ``RAY_ADDRESS`` in the environment) runs the
+trials on a running Ray cluster.
 ``--resume`` continues an interrupted sweep in ``--out`` without repeating finished trials.
 
 Exit code 2 with ``error: ...`` on bad input, a folder in use or holding another sweep, or
@@ -89,8 +90,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     add(
         "--address",
-        help="Ray cluster to join: auto, HOST:PORT or ray://HOST:PORT (default: $RAY_ADDRESS if "
-        "set, else a new local Ray)",
+        help="Ray cluster to join: auto, HOST:PORT or ray://HOST:PORT; local: a new local Ray "
+        "(default: $RAY_ADDRESS if set, else local)",
     )
     add("--resume", action="store_true", help="continue the interrupted sweep in --out")
     add("--n-envs", type=int, help="cars per trial (default: n_envs of the YAML)")
@@ -222,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except ConnectionError as error:
         print(
-            f"error: cannot reach the Ray cluster at --address {args.address}: {error}",
+            f"error: cannot reach the Ray cluster: {error}",
             file=sys.stderr,
         )
         return 2

@@ -366,37 +366,42 @@ PROBE_TIMEOUT = 5.0
 RAY_ADDRESS_VARIABLE = "RAY_ADDRESS"
 
 
-def _probe(address: str) -> None:
+def _probe(address: str, source: str = "--address") -> None:
     """``ConnectionError`` at once when nothing listens at ``HOST:PORT`` (Ray itself retries
     for minutes); ``ValueError`` for an address that is neither that, ``auto`` nor
-    ``ray://...``."""
+    ``ray://...`` (an ``http://`` one is the dashboard's, not the cluster's). Both messages
+    name the address's ``source`` (``--address`` or ``RAY_ADDRESS``)."""
+    allowed = f"{source} {address!r}: allowed auto, local, HOST:PORT or ray://HOST:PORT"
     if address == "auto" or address.startswith("ray://"):
         return
     host, _, port = address.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"--address {address!r}: allowed auto, HOST:PORT or ray://HOST:PORT")
+    if "://" in address or not host or not port.isdigit():
+        raise ValueError(allowed)
     try:
         socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT).close()
     except OSError as error:
-        raise ConnectionError(f"nothing answers at {address} ({error})") from None
+        raise ConnectionError(f"nothing answers at {source} {address} ({error})") from None
 
 
 @contextlib.contextmanager
 def _ray(address: str | None) -> Iterator[None]:
     """Ray for the sweep: the caller's if it is running, else a connection to ``address`` (or,
     without one, to the ``RAY_ADDRESS`` environment variable's), else a new embedded local Ray
-    (every CPU of this machine) that is shut down afterwards.
+    (every CPU of this machine) that is shut down afterwards; ``local`` asks for that one.
 
     The embedded Ray is asked for by ``address="local"``: a plain ``ray.init()`` would first
-    join the latest Ray started on this machine (``/tmp/ray/ray_current_cluster``), and after
-    that Ray was killed (``kill -9``, a crashed test) the file stays and the sweep waited on a
-    dead head for ever."""
+    join the latest Ray started on this machine with ``ray start`` (its record
+    ``ray_current_cluster`` in Ray's temp folder, ``/tmp/ray`` by default), and after that Ray
+    was killed the record stays and the sweep waited on its dead head, Ray retrying for
+    minutes. ``auto`` still follows that record, as Ray does."""
     if ray.is_initialized():
         yield
         return
-    address = address or os.environ.get(RAY_ADDRESS_VARIABLE) or None
-    if address:
-        _probe(address)
+    source = "--address"
+    if not address:
+        address, source = os.environ.get(RAY_ADDRESS_VARIABLE, ""), RAY_ADDRESS_VARIABLE
+    if address and address != "local":
+        _probe(address, source)
         ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
     else:
         ray.init(
@@ -441,16 +446,16 @@ def run_sweep(
     """Run (or, with ``resume``, continue) the sweep ``settings`` in the folder ``out``.
 
     ``address``: a Ray cluster (``auto``, ``HOST:PORT``, ``ray://...``); None: the cluster of
-    the ``RAY_ADDRESS`` environment variable if it is set, else a new embedded local Ray,
-    started and stopped here, never the last Ray started on this machine (a Ray this process
-    already runs is used as it is).
+    the ``RAY_ADDRESS`` environment variable if it is set; ``local`` (or None without that
+    variable): a new embedded local Ray, started and stopped here, not the last Ray started on
+    this machine (a Ray this process already runs is used as it is).
     A new sweep writes ``sweep.json`` once Ray runs; a resume needs the folder's (pass its
     settings, :func:`agents.sweep.settings.recorded_settings`). Returns when every trial ended or a
     signal stopped the sweep, after writing the outputs. ``trainable(config, settings)`` runs a
     trial (default :func:`~agents.sweep.trainable.train_trial`; a wrapper of it, e.g. to inject
     a fault in a test, must be picklable by cloudpickle). Raises :class:`SweepFolderError` for
     a folder that holds another sweep (or none to resume), ``FolderLockedError`` when a sweep
-    runs in it, ``ConnectionError`` when nothing answers at ``address``.
+    runs in it, ``ConnectionError`` when nothing answers at the address.
     """
     global _BAR
     out = Path(out)

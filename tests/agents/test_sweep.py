@@ -253,9 +253,10 @@ def test_ctrl_c_keeps_the_finished_trial_and_resume_does_not_repeat_it(tmp_path)
     assert yaml.safe_load((out / "best.yml").read_text())
 
 
-def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep(tmp_path):
-    """A Ray killed with SIGKILL leaves ``<ray temp>/ray_current_cluster`` naming its dead
-    head; a plain ``ray.init()`` joins that and waits for ever. The sweep's Ray starts anew."""
+def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep():
+    """A Ray started with ``ray start`` (or Ray's test ``Cluster``) and killed with SIGKILL
+    leaves ``<ray temp>/ray_current_cluster`` naming its dead head; a plain ``ray.init()``
+    joins that and retries for minutes. The sweep's Ray starts anew (its own head)."""
     with socket.socket() as probe:  # a port where nothing listens
         probe.bind(("127.0.0.1", 0))
         dead = f"127.0.0.1:{probe.getsockname()[1]}"
@@ -269,7 +270,8 @@ def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep(tmp_path):
             "import ray\n"
             "from agents.sweep.runner import _ray\n"
             "with _ray(None):\n"
-            "    print('CPUs', ray.cluster_resources()['CPU'])\n"
+            "    print(ray.get_runtime_context().gcs_address, ray.cluster_resources()['CPU'])\n"
+            "ray.shutdown(wait_for_processes=True)\n"
         )
         done = subprocess.run(
             [sys.executable, "-c", script],
@@ -282,4 +284,5 @@ def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep(tmp_path):
     finally:
         shutil.rmtree(temp, ignore_errors=True)
     assert done.returncode == 0, done.stderr[-3000:]
-    assert done.stdout.split() == ["CPUs", f"{float(os.cpu_count() or 1)}"]
+    gcs_address, cpus = done.stdout.split()
+    assert gcs_address != dead and float(cpus) >= 1.0

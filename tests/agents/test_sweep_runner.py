@@ -184,11 +184,13 @@ def test_trials_keep_the_order_tune_created_them_in():
 
 
 def test_an_address_is_probed_before_ray_is_asked():
-    with pytest.raises(ConnectionError, match=r"nothing answers at 127\.0\.0\.1:1"):
+    with pytest.raises(ConnectionError, match=r"nothing answers at --address 127\.0\.0\.1:1"):
         _probe("127.0.0.1:1")
-    for bad in ("head", "head:", ":6379", "head:port"):
-        with pytest.raises(ValueError, match="allowed auto, HOST:PORT"):
+    for bad in ("head", "head:", ":6379", "head:port", "http://127.0.0.1:8265"):
+        with pytest.raises(ValueError, match="allowed auto, local, HOST:PORT"):
             _probe(bad)
+    with pytest.raises(ValueError, match=r"^RAY_ADDRESS 'head': allowed"):
+        _probe("head", "RAY_ADDRESS")
     _probe("auto")  # left to Ray
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
@@ -207,15 +209,25 @@ def ray_calls(monkeypatch) -> list[dict]:
     return calls
 
 
-def test_without_an_address_a_new_local_ray_starts_not_the_last_one_of_the_machine(ray_calls):
+@pytest.mark.parametrize("environment", [None, "", "local"])
+def test_without_an_address_a_new_local_ray_starts_not_the_last_one_of_the_machine(
+    ray_calls, monkeypatch, environment
+):
+    if environment is not None:
+        monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, environment)
     with _ray(None):
         pass
-    assert [call["address"] for call in ray_calls] == ["local"]
+    with _ray("local"):
+        pass
+    assert [call["address"] for call in ray_calls] == ["local", "local"]
 
 
 def test_ray_address_in_the_environment_is_the_cluster_without_an_address(ray_calls, monkeypatch):
     monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, "127.0.0.1:1")
-    with pytest.raises(ConnectionError, match=r"nothing answers at 127\.0\.0\.1:1"), _ray(None):
+    with (
+        pytest.raises(ConnectionError, match=r"nothing answers at RAY_ADDRESS 127\.0\.0\.1:1"),
+        _ray(None),
+    ):
         pass
     assert ray_calls == []  # probed before Ray is asked
     with socket.socket() as server:
