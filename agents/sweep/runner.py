@@ -367,49 +367,63 @@ RAY_ADDRESS_VARIABLE = "RAY_ADDRESS"
 
 
 def _probe(address: str, source: str = "--address") -> None:
-    """``ConnectionError`` at once when nothing listens at ``HOST:PORT`` (Ray itself retries
-    for minutes); ``ValueError`` for an address that is neither that, ``auto`` nor
-    ``ray://...`` (an ``http://`` one is the dashboard's, not the cluster's). Both messages
-    name the address's ``source`` (``--address`` or ``RAY_ADDRESS``)."""
-    allowed = f"{source} {address!r}: allowed auto, local, HOST:PORT or ray://HOST:PORT"
-    if address == "auto" or address.startswith("ray://"):
+    """``ConnectionError`` at once when nothing listens at ``HOST:PORT`` (``[IPv6]:PORT`` too;
+    Ray itself retries for minutes); ``ValueError`` for an address that is neither that,
+    ``auto``, ``local`` nor ``ray://...`` (an ``http://`` one is the dashboard's, not the
+    cluster's). Both messages name the address's ``source`` (``--address`` or
+    ``RAY_ADDRESS``); ``auto``, ``local`` and ``ray://`` addresses are left to Ray."""
+    if address in ("auto", "local") or address.startswith("ray://"):
         return
     host, _, port = address.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
     if "://" in address or not host or not port.isdigit():
-        raise ValueError(allowed)
+        raise ValueError(f"{source} {address!r}: allowed auto, local, HOST:PORT or ray://HOST:PORT")
     try:
         socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT).close()
     except OSError as error:
         raise ConnectionError(f"nothing answers at {source} {address} ({error})") from None
 
 
+def _address(address: str | None) -> tuple[str, str]:
+    """The address the sweep's Ray gets and where it came from: ``address`` (``--address``);
+    without one, or for ``auto``, the ``RAY_ADDRESS`` environment variable's if it is set (Ray
+    reads it so for None and ``auto``); else ``local`` for None, ``auto`` for ``auto``."""
+    environment = os.environ.get(RAY_ADDRESS_VARIABLE, "")
+    if (not address or address == "auto") and environment:
+        return environment, RAY_ADDRESS_VARIABLE
+    return address or "local", "--address"
+
+
 @contextlib.contextmanager
 def _ray(address: str | None) -> Iterator[None]:
-    """Ray for the sweep: the caller's if it is running, else a connection to ``address`` (or,
-    without one, to the ``RAY_ADDRESS`` environment variable's), else a new embedded local Ray
-    (every CPU of this machine) that is shut down afterwards; ``local`` asks for that one.
+    """Ray for the sweep: the caller's if it is running, else a connection to the address of
+    :func:`_address` (probed first, :func:`_probe`), else, for ``local``, a new embedded local
+    Ray (every CPU of this machine) that is shut down afterwards.
 
     The embedded Ray is asked for by ``address="local"``: a plain ``ray.init()`` would first
     join the latest Ray started on this machine with ``ray start`` (its record
     ``ray_current_cluster`` in Ray's temp folder, ``/tmp/ray`` by default), and after that Ray
     was killed the record stays and the sweep waited on its dead head, Ray retrying for
-    minutes. ``auto`` still follows that record, as Ray does."""
+    minutes. ``auto`` without ``RAY_ADDRESS`` still follows that record, as Ray does. Ray's own
+    ``ConnectionError`` is raised again with the address and its source."""
     if ray.is_initialized():
         yield
         return
-    source = "--address"
-    if not address:
-        address, source = os.environ.get(RAY_ADDRESS_VARIABLE, ""), RAY_ADDRESS_VARIABLE
-    if address and address != "local":
-        _probe(address, source)
-        ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
-    else:
-        ray.init(
-            address="local",
-            include_dashboard=False,
-            logging_level=logging.WARNING,
-            log_to_driver=False,
-        )
+    address, source = _address(address)
+    _probe(address, source)
+    try:
+        if address == "local":
+            ray.init(
+                address="local",
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                log_to_driver=False,
+            )
+        else:
+            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
+    except ConnectionError as error:
+        raise ConnectionError(f"{source} {address}: {error}") from error
     try:
         yield
     finally:
@@ -446,9 +460,10 @@ def run_sweep(
     """Run (or, with ``resume``, continue) the sweep ``settings`` in the folder ``out``.
 
     ``address``: a Ray cluster (``auto``, ``HOST:PORT``, ``ray://...``); None: the cluster of
-    the ``RAY_ADDRESS`` environment variable if it is set; ``local`` (or None without that
-    variable): a new embedded local Ray, started and stopped here, not the last Ray started on
-    this machine (a Ray this process already runs is used as it is).
+    the ``RAY_ADDRESS`` environment variable if it is set (for ``auto`` too, as in Ray);
+    ``local`` (or None without that variable): a new embedded local Ray, started and stopped
+    here, not the last Ray started on this machine (a Ray this process already runs is used as
+    it is).
     A new sweep writes ``sweep.json`` once Ray runs; a resume needs the folder's (pass its
     settings, :func:`agents.sweep.settings.recorded_settings`). Returns when every trial ended or a
     signal stopped the sweep, after writing the outputs. ``trainable(config, settings)`` runs a

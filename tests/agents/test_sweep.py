@@ -256,7 +256,8 @@ def test_ctrl_c_keeps_the_finished_trial_and_resume_does_not_repeat_it(tmp_path)
 def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep():
     """A Ray started with ``ray start`` (or Ray's test ``Cluster``) and killed with SIGKILL
     leaves ``<ray temp>/ray_current_cluster`` naming its dead head; a plain ``ray.init()``
-    joins that and retries for minutes. The sweep's Ray starts anew (its own head)."""
+    joins that and retries for minutes (the subprocess's timeout fails the test then). The
+    sweep's Ray starts anew: its own head, not the dead one."""
     with socket.socket() as probe:  # a port where nothing listens
         probe.bind(("127.0.0.1", 0))
         dead = f"127.0.0.1:{probe.getsockname()[1]}"
@@ -267,22 +268,26 @@ def test_a_stale_record_of_a_dead_ray_does_not_hold_up_the_sweep():
         environment = {**os.environ, "RAY_TMPDIR": str(temp)}
         environment.pop("RAY_ADDRESS", None)
         script = (
+            "import functools\n"
             "import ray\n"
             "from agents.sweep.runner import _ray\n"
+            "ray.shutdown = functools.partial(ray.shutdown, wait_for_processes=True)\n"
             "with _ray(None):\n"
-            "    print(ray.get_runtime_context().gcs_address, ray.cluster_resources()['CPU'])\n"
-            "ray.shutdown(wait_for_processes=True)\n"
+            "    print('GCS', ray.get_runtime_context().gcs_address)\n"
         )
-        done = subprocess.run(
-            [sys.executable, "-c", script],
-            cwd=ROOT,
-            env=environment,
-            capture_output=True,
-            text=True,
-            timeout=180,
-        )
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", script],
+                cwd=ROOT,
+                env=environment,
+                capture_output=True,
+                text=True,
+                timeout=180,
+            )
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"Ray did not start within 180 s: it waits on the dead head {dead}")
     finally:
         shutil.rmtree(temp, ignore_errors=True)
     assert done.returncode == 0, done.stderr[-3000:]
-    gcs_address, cpus = done.stdout.split()
-    assert gcs_address != dead and float(cpus) >= 1.0
+    (gcs,) = [line.split()[1] for line in done.stdout.splitlines() if line.startswith("GCS ")]
+    assert gcs != dead

@@ -191,11 +191,23 @@ def test_an_address_is_probed_before_ray_is_asked():
             _probe(bad)
     with pytest.raises(ValueError, match=r"^RAY_ADDRESS 'head': allowed"):
         _probe("head", "RAY_ADDRESS")
-    _probe("auto")  # left to Ray
+    for left_to_ray in ("auto", "local", "ray://head:10001"):
+        _probe(left_to_ray)
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
         server.listen()
         _probe(f"127.0.0.1:{server.getsockname()[1]}")
+
+
+def test_a_bracketed_ipv6_address_is_probed_at_its_host():
+    try:
+        server = socket.socket(socket.AF_INET6)
+        server.bind(("::1", 0))
+    except OSError:
+        pytest.skip("no IPv6 loopback here")
+    with server:
+        server.listen()
+        _probe(f"[::1]:{server.getsockname()[1]}")
 
 
 @pytest.fixture
@@ -222,13 +234,16 @@ def test_without_an_address_a_new_local_ray_starts_not_the_last_one_of_the_machi
     assert [call["address"] for call in ray_calls] == ["local", "local"]
 
 
-def test_ray_address_in_the_environment_is_the_cluster_without_an_address(ray_calls, monkeypatch):
+def test_ray_address_in_the_environment_is_the_cluster_without_an_address_or_for_auto(
+    ray_calls, monkeypatch
+):
     monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, "127.0.0.1:1")
-    with (
-        pytest.raises(ConnectionError, match=r"nothing answers at RAY_ADDRESS 127\.0\.0\.1:1"),
-        _ray(None),
-    ):
-        pass
+    for address in (None, "auto"):
+        with (
+            pytest.raises(ConnectionError, match=r"nothing answers at RAY_ADDRESS 127\.0\.0\.1:1"),
+            _ray(address),
+        ):
+            pass
     assert ray_calls == []  # probed before Ray is asked
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
@@ -237,9 +252,21 @@ def test_ray_address_in_the_environment_is_the_cluster_without_an_address(ray_ca
         monkeypatch.setenv(runner.RAY_ADDRESS_VARIABLE, address)
         with _ray(None):
             pass
-        with _ray("ray://head:10001"):  # an address given wins over the environment's
+        with _ray("ray://head:10001"):  # a concrete address given wins over the environment's
             pass
     assert [call["address"] for call in ray_calls] == [address, "ray://head:10001"]
+
+
+def test_a_connection_error_of_ray_names_the_address_and_its_source(monkeypatch):
+    def refuse(**kwargs):
+        raise ConnectionError("ray client connection timeout")
+
+    monkeypatch.setattr(runner.ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(runner.ray, "init", refuse)
+    monkeypatch.delenv(runner.RAY_ADDRESS_VARIABLE, raising=False)
+    message = r"^--address ray://head:10001: ray client connection timeout$"
+    with pytest.raises(ConnectionError, match=message), _ray("ray://head:10001"):
+        pass
 
 
 def test_sigterm_stops_the_sweep_as_ctrl_c_does():
