@@ -362,7 +362,7 @@ def write_outputs(settings: SweepSettings, out: Path, rows: list[TrialRow]) -> S
 #: How long a ``HOST:PORT`` address is given to accept a connection [s].
 PROBE_TIMEOUT = 5.0
 #: The environment variable of a Ray cluster's address (Ray's own name), read when the
-#: sweep is given no address.
+#: sweep is given no address or ``auto`` (:func:`_address`).
 RAY_ADDRESS_VARIABLE = "RAY_ADDRESS"
 
 
