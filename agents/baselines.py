@@ -76,6 +76,8 @@ def _is_true(flag: Any) -> bool:
     """``episode_start`` as one bool: None is False, an array is true if any entry is."""
     if flag is None:
         return False
+    if isinstance(flag, (bool, np.bool_)):
+        return bool(flag)
     return bool(np.any(np.asarray(flag)))
 
 

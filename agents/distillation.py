@@ -25,7 +25,8 @@ to follow: the sensors student, which cannot, learnt to keep whatever torque it 
 ice (1.109 against 1.041 with the PI teacher, validation after the distillation). Where λ* is
 large it can: on dry the hold labels taught it to 1.055 against 1.071. ``teacher_hold_above:
 μ`` gives a stop whose friction peak μ_peak is at least μ the hold oracle's labels and every
-other stop the PI's (both oracles watch every stop, each keeping its own state);
+other stop the PI's (only the stop's own oracle is asked, and it starts the stop afresh: the
+labels are those of two oracles that both watched every stop);
 ``ppo_sensors.yml`` takes the hold oracle from μ_peak 0.45 (dry and wet) and the PI below (snow
 and ice).
 
@@ -173,9 +174,13 @@ class _Stacks:
         self.data[i] = 0.0
         self.data[i, -self.width :] = obs
 
-    def push(self, i: int, obs: np.ndarray) -> None:
-        self.data[i] = np.roll(self.data[i], -self.width)
-        self.data[i, -self.width :] = obs
+    def push(self, obs: np.ndarray, starts: np.ndarray) -> None:
+        """Every env's next observation ``obs`` (n, width); ``starts[i]``: env i's begins an
+        episode (its older frames are cleared)."""
+        width = self.width
+        self.data[:, :-width] = self.data[:, width:]
+        self.data[starts, :-width] = 0.0
+        self.data[:, -width:] = obs
 
 
 def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
@@ -373,6 +378,14 @@ def distill(
         """The weight of env i's current stop: 1/t_ideal [1/s] (``weighting="stops"``)."""
         return 1.0 / bases[i].snapshot().episode.t_ideal if config.weighting == "stops" else 1.0
 
+    def labeller(i: int) -> OracleSlipController:
+        """The teacher of env i's current stop: the hold oracle from μ_peak ≥ ``hold_above``.
+        Only it is asked during the stop; the other's state is reset at the next stop's start,
+        so it needs no steps of this one."""
+        if hold_above is not None and bases[i].snapshot().episode.mu_peak >= hold_above:
+            return holders[i]
+        return teachers[i]
+
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     ws: list[np.ndarray] = []
@@ -386,6 +399,7 @@ def distill(
             )
             starts = np.ones(len(envs), dtype=bool)
             weight = np.array([stop_weight(i) for i in range(len(envs))], dtype=np.float32)
+            labellers = [labeller(i) for i in range(len(envs))]
             if normalizer is not None and teacher_drives:
                 normalizer.obs_rms.update(raw)
             stacks = _Stacks(len(envs), width, frames)
@@ -403,14 +417,9 @@ def distill(
                 teacher = np.stack(
                     [
                         t.predict(raw[i, :own], episode_start=starts[i])[0]
-                        for i, t in enumerate(teachers)
+                        for i, t in enumerate(labellers)
                     ]
                 )
-                if hold_above is not None:  # both step, so that each keeps its own state
-                    for i, holder in enumerate(holders):
-                        label = holder.predict(raw[i, :own], episode_start=starts[i])[0]
-                        if bases[i].snapshot().episode.mu_peak >= hold_above:
-                            teacher[i] = label
                 round_x.append(stacks.data.copy())
                 round_y.append(teacher.astype(np.float32))
                 round_w.append(weight.copy())
@@ -429,11 +438,9 @@ def distill(
                         episode_rewards[i], episode_x[i] = [], []
                         obs, _ = env.reset()
                         weight[i] = stop_weight(i)
-                        new_raw[i] = obs
-                        stacks.start(i, normalised(obs))
-                    else:
-                        new_raw[i] = obs
-                        stacks.push(i, normalised(obs))
+                        labellers[i] = labeller(i)
+                    new_raw[i] = obs
+                stacks.push(normalised(new_raw), starts)
                 if normalizer is not None and teacher_drives:
                     normalizer.obs_rms.update(new_raw)
                     normalizer.ret_rms.update(running)

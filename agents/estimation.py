@@ -138,7 +138,10 @@ class SpeedEstimates:
         ``starts[i]``: ``obs[i]`` begins an episode."""
         obs = np.asarray(obs, dtype=np.float32)
         n, width = obs.shape
-        flags = np.broadcast_to(np.asarray(starts, dtype=bool), (n,)).tolist()
+        if isinstance(starts, (bool, np.bool_)):
+            flags = [bool(starts)] * n
+        else:
+            flags = np.broadcast_to(np.asarray(starts, dtype=bool), (n,)).tolist()
         out = np.empty((n, width + len(ESTIMATE_CHANNELS)), dtype=np.float32)
         out[:, :width] = obs
         out[:, width:] = [self._step(i, row, flags[i]) for i, row in enumerate(obs.tolist())]

@@ -186,6 +186,7 @@ class QuarterCarBrakeEnv(gym.Env):
         self.action_space = self.setup.action_space()
         self.observation_space = self.setup.observation_space()
         self.car = np.zeros(K.N_CAR)  # the kernel's car row (env layer only)
+        self._snapshot: CarSnapshot | None = None  # snapshot() of the car now; None: stale
         self._work = np.empty(K.STEP_WORK_SIZE)  # the kernel's work buffer
         self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
         self._arrays: EpisodeArrays | None = None
@@ -239,7 +240,9 @@ class QuarterCarBrakeEnv(gym.Env):
         """The car now, a read-only copy (``RuntimeError`` before the first reset)."""
         if self.episode_view is None:
             raise RuntimeError("snapshot() called before reset(); call env.reset() first")
-        return CarSnapshot.of(self.car, self.episode_view)
+        if self._snapshot is None:  # one frozen copy per instant, however often it is asked for
+            self._snapshot = CarSnapshot.of(self.car, self.episode_view)
+        return self._snapshot
 
     @property
     def state(self) -> np.ndarray:
@@ -261,6 +264,7 @@ class QuarterCarBrakeEnv(gym.Env):
         self.episode = draw_episode(self.np_random, self.settings)
         self._arrays = a = episode_arrays(self.episode, self.base_params)
         self.episode_view = EpisodeView.of(self.episode, a, self.base_params, self.torque_max)
+        self._snapshot = None
         K.start_car(
             a.params, a.road, a.x0, a.d_ideal, a.t_ideal, self.episode.noise_seed,
             self.car, self.config, self._obs,
@@ -279,6 +283,7 @@ class QuarterCarBrakeEnv(gym.Env):
             )
         command = action_to_command(action, self.setup.action_mapping)
         a = self._arrays
+        self._snapshot = None
         r_distance, r_slip, terminated, truncated = K.control_step(
             a.params, a.road, self.car, self.config, command, self._obs, self._work
         )

@@ -298,12 +298,13 @@ def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
 
 def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkeypatch):
     """``teacher_hold_above``: a step of a stop whose μ_peak is at or above it carries the hold
-    oracle's label, every other step the PI's; both oracles watch every stop and start each
-    stop afresh. The fake oracles label a step by ± the μ_peak of the stop they see (hold +,
-    PI −); the threshold is wet's μ_peak exactly, so wet stops test the "at"."""
+    oracle's label, every other step the PI's; only the stop's own oracle is asked, and it
+    starts the stop afresh. The fake oracles label a step by ± the μ_peak of the stop they see
+    (hold +, PI −); the threshold is wet's μ_peak exactly, so wet stops test the "at"."""
     import agents.distillation as distillation
 
     resets = {"integral": 0, "hold": 0}
+    begun = {"integral": 0, "hold": 0}  # stops whose first step an oracle labelled
 
     class Signed(OracleSlipController):
         def reset(self):
@@ -311,9 +312,12 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
             resets[self.torque_reference] += 1
 
         def _act(self, obs):
-            mu_peak = self._base.snapshot().episode.mu_peak
+            car = self._base.snapshot()
+            begun[self.torque_reference] += car.time == 0.0
+            held = car.episode.mu_peak >= threshold
+            assert held == (self.torque_reference == "hold"), "asked for another's stop"
             sign = 1.0 if self.torque_reference == "hold" else -1.0
-            return np.array([sign * mu_peak], dtype=np.float32)
+            return np.array([sign * car.episode.mu_peak], dtype=np.float32)
 
     captured = []
 
@@ -339,7 +343,10 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
     np.testing.assert_array_equal(held, np.abs(labels) >= np.float32(threshold))
     assert held[:, 1].all() and not held[:, 2].any()  # dry: hold; snow: PI
     assert len(np.unique(labels[:, 3])) > 1  # random_wide: each stop labelled by its own μ_peak
-    assert resets["integral"] == resets["hold"] > 2 * 4  # the stops after the first ones too
+    # every oracle is reset once when built (4 envs) and once at the start of each stop it
+    # labels, the stops after the first ones too
+    assert begun["hold"] > 4 and begun["integral"] > 4
+    assert resets == {reference: 4 + count for reference, count in begun.items()}
 
 
 def test_the_shipped_files_choose_their_teachers():

@@ -157,6 +157,11 @@ def test_snapshot_is_a_read_only_copy():
     with pytest.raises(dataclasses.FrozenInstanceError):
         before.slip = 0.5  # type: ignore[misc]
     assert before.episode.mu_peak == env.episode_summary()["mu_peak"]
+    assert env.snapshot() is after  # one copy per instant, however often it is asked for
+    env.reset(seed=1)
+    again = env.snapshot()  # a reset is a new instant
+    assert again.time == 0.0 and again.distance == 0.0 and after.time > 0.0
+    assert again.episode is env.episode_view is not after.episode
 
 
 def test_divergence_error_names_method_time_step_and_state():
