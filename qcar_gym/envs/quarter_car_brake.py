@@ -237,12 +237,18 @@ class QuarterCarBrakeEnv(gym.Env):
         return float(self.setup.arguments["actuator_time_constant"])
 
     def snapshot(self) -> CarSnapshot:
-        """The car now, a read-only copy (``RuntimeError`` before the first reset)."""
+        """The car now, a read-only copy (``RuntimeError`` before the first reset); the same
+        object until the next ``step`` or ``reset``."""
         if self.episode_view is None:
             raise RuntimeError("snapshot() called before reset(); call env.reset() first")
         if self._snapshot is None:  # one frozen copy per instant, however often it is asked for
             self._snapshot = CarSnapshot.of(self.car, self.episode_view)
         return self._snapshot
+
+    def __getstate__(self) -> dict[str, Any]:
+        """For pickle and deepcopy: a copy builds its own snapshots (a copied one's arrays
+        would come back writeable)."""
+        return {**self.__dict__, "_snapshot": None}
 
     @property
     def state(self) -> np.ndarray:

@@ -175,6 +175,34 @@ def test_weights_decide_what_the_fit_matches():
     assert fitted["first"] == pytest.approx(1.0, abs=0.01)
 
 
+@pytest.mark.parametrize("frames", [1, 4])
+def test_the_stacks_are_those_of_vec_frame_stack(frames):
+    """The distillation's stacks of 3 envs' observations, a stop starting now and then, are
+    SB3's (``VecFrameStack``'s ``StackedObservations``) to the bit."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+    from agents.distillation import _Stacks
+
+    n, width = 3, 2
+    rng = np.random.default_rng(0)
+    space = gym.spaces.Box(-10.0, 10.0, (width,), dtype=np.float32)
+    reference = StackedObservations(n, frames, space)
+    stacks = _Stacks(n, width, frames)
+    obs = rng.normal(size=(n, width)).astype(np.float32)
+    expected = reference.reset(obs)
+    for i in range(n):
+        stacks.start(i, obs[i])
+    np.testing.assert_array_equal(stacks.data, expected)
+    for _ in range(12):
+        obs = rng.normal(size=(n, width)).astype(np.float32)
+        starts = rng.random(n) < 0.3
+        infos = [{"terminal_observation": o} if s else {} for o, s in zip(obs, starts, strict=True)]
+        expected, _ = reference.update(obs, starts, infos)
+        stacks.push(obs, starts)
+        np.testing.assert_array_equal(stacks.data, expected)
+
+
 def test_label_error_past_full_braking():
     """``full_braking_margin`` m: at a label of +1 a prediction in [1, 1 + m] has no error,
     one above counts from 1 + m, one below as before; a label of −1 and inside labels keep

@@ -165,7 +165,10 @@ def test_clone_mid_episode_continues_identically(clone, observation):
     for action in _actions(100, seed=2):
         env.step(action)
     env.render()  # the copy carries the renderer too
+    env.unwrapped.snapshot()  # cached in the env: the twin must build its own
     twin = pickle.loads(pickle.dumps(env)) if clone == "pickle" else copy.deepcopy(env)
+    assert twin.unwrapped.snapshot().time == env.unwrapped.snapshot().time
+    assert not twin.unwrapped.snapshot().state.flags.writeable
     actions = _actions(200, seed=3)
     steps = [env.step(a) for a in actions]  # the original first: the twin must not share state
     twin_steps = [twin.step(a) for a in actions]
