@@ -413,15 +413,8 @@ def _ray(address: str | None) -> Iterator[None]:
     address, source = _address(address)
     _probe(address, source)
     try:
-        if address == "local":
-            ray.init(
-                address="local",
-                include_dashboard=False,
-                logging_level=logging.WARNING,
-                log_to_driver=False,
-            )
-        else:
-            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
+        own = {"include_dashboard": False} if address == "local" else {}  # the embedded Ray's
+        ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False, **own)
     except ConnectionError as error:
         raise ConnectionError(f"{source} {address}: {error}") from error
     try:
