@@ -827,18 +827,41 @@ class OracleSlipController(BaseController):
     μ_n 1.5 1.319 against 1.347; from 100 km/h 0-0.5 % shorter
     (``benchmarks/bench_oracle_references.py``).
 
+    With ``slip_prediction`` p > 0 and an inverted lag, the slip error is taken on the slip
+    predicted p τ ahead while it rises, e = λ* − (λ + p τ max(λ̇, 0)), λ̇ = r_ref (Ω̇* − Ω̇)/v
+    (from the same snapshot means as the hold torque): the actuator needs about τ to take a
+    release into effect, so it releases when λ is due to pass λ*, not once it has; a falling
+    slip is not predicted (the rebuild waits for λ itself). At μ_n 1.5 from 10 and 30 km/h
+    with a 30 ms lag (4 ms control) the hold oracle then stops in 0.95-0.97 × the locked
+    wheel's distance instead of 1.03-1.05 (p = 0.5; ``benchmarks/bench_rule_based_abs.py
+    --controller oracle_hold --slip-prediction 0.5``), at a cost of 0.1-0.6 % on the other
+    surfaces (README); the default 0 is the oracle as evaluated everywhere else.
+
     Args:
         env: the braking env (any observation mode).
         torque_reference: :data:`ORACLE_TORQUE_REFERENCES`: ``"integral"`` (PI, the default)
             or ``"hold"``.
+        slip_prediction: p, the share of the actuator's time constant τ over which a rising
+            slip is predicted [-], finite and ≥ 0 (0: none; no effect without an inverted lag).
     """
 
     stateful = True
 
-    def __init__(self, env: gym.Env, torque_reference: str = "integral") -> None:
+    def __init__(
+        self, env: gym.Env, torque_reference: str = "integral", slip_prediction: float = 0.0
+    ) -> None:
         if torque_reference not in ORACLE_TORQUE_REFERENCES:
             allowed = list(ORACLE_TORQUE_REFERENCES)
             raise ValueError(f"torque_reference = {torque_reference!r}; allowed: {allowed}")
+        if (
+            isinstance(slip_prediction, bool)
+            or not isinstance(slip_prediction, (int, float))
+            or not 0.0 <= slip_prediction < math.inf
+        ):
+            raise ValueError(
+                f"slip_prediction = {slip_prediction!r} must be a finite number ≥ 0 (a share "
+                "of the actuator's time constant)"
+            )
         self.torque_reference = torque_reference
         super().__init__(env)
         params = self._base.base_params
@@ -854,6 +877,8 @@ class OracleSlipController(BaseController):
         #: a = exp(−h_c/τ), the share of the actuator's torque left after one control period
         #: (0: the lag is not inverted: no actuator, or one with a rate limit).
         self.actuator_decay = math.exp(-h / tau) if inverted else 0.0
+        #: p τ, how far ahead a rising slip is predicted [s] (0 without an inverted lag).
+        self.prediction_time = float(slip_prediction) * tau if inverted else 0.0
         bandwidth = min(ORACLE_BANDWIDTH, ORACLE_SAMPLING_LIMIT / h)
         if tau > 0.0:
             limit = ORACLE_INVERTED_ACTUATOR_LIMIT if inverted else ORACLE_ACTUATOR_LIMIT
@@ -872,10 +897,11 @@ class OracleSlipController(BaseController):
             peak = car.episode.mu_peak * self.static_load * self.wheel_radius
             self.feedforward = ORACLE_FEEDFORWARD * peak
         holding = self.torque_reference == "hold" and car.time > 0.0
+        steady_wheel_acceleration = (
+            (1.0 - car.slip) * car.longitudinal_acceleration / self.wheel_radius
+        )
+        speed = max(car.vehicle_speed, SLIP_SPEED_FLOOR)
         if holding:  # the integral that makes T_ff + I = clip(T_hold, 0, T_max)
-            steady_wheel_acceleration = (
-                (1.0 - car.slip) * car.longitudinal_acceleration / self.wheel_radius
-            )
             hold_torque = -car.brake_torque - self.wheel_inertia * (
                 steady_wheel_acceleration - car.wheel_acceleration
             )
@@ -883,8 +909,11 @@ class OracleSlipController(BaseController):
                 max(hold_torque - self.feedforward, -self.feedforward),
                 self.torque_max - self.feedforward,
             )
-        error = car.slip_target - car.slip
-        speed = max(car.vehicle_speed, SLIP_SPEED_FLOOR)
+        slip = car.slip
+        if self.prediction_time > 0.0 and car.time > 0.0:  # λ + p τ max(λ̇, 0)
+            slip_rate = self.wheel_radius * (steady_wheel_acceleration - car.wheel_acceleration)
+            slip += self.prediction_time * max(slip_rate / speed, 0.0)
+        error = car.slip_target - slip
         gain = self.bandwidth * self.wheel_inertia * speed / self.wheel_radius
         torque = self.feedforward + gain * error + self.integral
         command = torque

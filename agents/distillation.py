@@ -93,6 +93,10 @@ class DistillationConfig:
     #: at μ_n 1.5). m is in action units; ``.inf``: any mean ≥ 1 meets it. A release label
     #: (−1) stays two-sided
     full_braking_margin: float = 0.0
+    #: the teachers' ``slip_prediction`` (:class:`agents.OracleSlipController`): the share of
+    #: the actuator's lag τ over which they predict a rising slip, so that with a long lag they
+    #: release before λ passes λ*, not after; 0 (the default): the oracle as evaluated
+    teacher_slip_prediction: float = 0.0
 
     def check_groups(self, groups: int) -> None:
         """``ValueError`` unless the ``envs`` divide evenly into ``groups`` groups of randomised
@@ -131,6 +135,13 @@ class DistillationConfig:
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                     raise ValueError(
                         f"distill: full_braking_margin = {value!r} must be a number ≥ 0 (or .inf)"
+                    )
+                continue
+            if f.name == "teacher_slip_prediction":
+                number = not isinstance(value, bool) and isinstance(value, (int, float))
+                if not (number and 0.0 <= value < math.inf):
+                    raise ValueError(
+                        f"distill: teacher_slip_prediction = {value!r} must be a finite number ≥ 0"
                     )
                 continue
             if f.name == "weighting":
@@ -356,9 +367,12 @@ def distill(
     bases = [
         QuarterCarBrakeEnv(**{**env_kwargs, **groups[i % len(groups)]}) for i in range(config.envs)
     ]
-    teachers = [OracleSlipController(env, config.teacher_reference) for env in bases]
+    prediction = config.teacher_slip_prediction
+    teachers = [OracleSlipController(env, config.teacher_reference, prediction) for env in bases]
     hold_above = config.teacher_hold_above
-    holders = [OracleSlipController(env, "hold") for env in bases if hold_above is not None]
+    holders = [
+        OracleSlipController(env, "hold", prediction) for env in bases if hold_above is not None
+    ]
     envs: list[Any] = list(bases)
     own = envs[0].observation_space.shape[0]  # the width of the env's own observation
     if speed_estimate:

@@ -138,7 +138,11 @@ ORACLE_ENV = {"control_period": 0.004, "action_mapping": "log"}
 
 
 def make_controller(
-    name: str, model: str | None, fail_safe: bool = True, match_actuator: bool = True
+    name: str,
+    model: str | None,
+    fail_safe: bool = True,
+    match_actuator: bool = True,
+    slip_prediction: float = 0.0,
 ) -> Callable[[Cell, float], tuple[Any, Any]]:
     """``make(cell, speed_scale_kmh) -> (env, controller)`` for ``--controller``: the rule-based
     ABS on the sensors, or a trained policy (``policy``: the shipped full-observation one,
@@ -147,7 +151,7 @@ def make_controller(
     rescaled to its training scale, clipped to its bounds above 1.1 × its v_scale; behind its
     :class:`agents.policy.FailSafe` unless not ``fail_safe``, with its actuator matched unless
     not ``match_actuator``), or the slip oracle (``oracle``,
-    ``oracle_hold``) at :data:`ORACLE_ENV`."""
+    ``oracle_hold``, with ``slip_prediction``) at :data:`ORACLE_ENV`."""
     if name == "rule_based":
 
         def rule(cell: Cell, scale: float) -> tuple[Any, Any]:
@@ -165,7 +169,8 @@ def make_controller(
                 actuator_time_constant=cell.lag,
                 max_episode_time=MAX_EPISODE_TIME,
             )
-            return env, OracleSlipController(env, torque_reference=ORACLE_REFERENCES[name])
+            reference = ORACLE_REFERENCES[name]
+            return env, OracleSlipController(env, reference, slip_prediction)
 
         return oracle
     from agents.policy import load_policy
@@ -332,6 +337,12 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="a policy without matching a faster actuator (agents.policy.CommandLag)",
     )
+    parser.add_argument(
+        "--slip-prediction",
+        type=float,
+        default=0.0,
+        help="the oracles' slip_prediction, a share of the lag (agents.OracleSlipController)",
+    )
     parser.add_argument("--json", help="also write every stop to this JSON file")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -342,6 +353,10 @@ def main(argv: list[str] | None = None) -> None:
     ):
         if given and not args.controller.startswith("policy"):
             parser.error(f"{flag} is for a policy, not --controller {args.controller}")
+    if args.slip_prediction and args.controller not in ORACLE_REFERENCES:
+        parser.error(f"--slip-prediction is for an oracle, not --controller {args.controller}")
+    if not (math.isfinite(args.slip_prediction) and args.slip_prediction >= 0.0):
+        parser.error(f"--slip-prediction {args.slip_prediction!r} must be finite and ≥ 0")
     if not (math.isfinite(args.speed_scale) and 10.0 <= args.speed_scale <= 200.0):
         raise SystemExit(f"--speed-scale {args.speed_scale!r} must be in [10, 200] km/h")
     grid, jumps = (QUICK_GRID, QUICK_JUMPS) if args.quick else (FULL_GRID, JUMPS)
@@ -352,6 +367,7 @@ def main(argv: list[str] | None = None) -> None:
         args.model,
         fail_safe=not args.no_fail_safe,
         match_actuator=not args.no_actuator_matching,
+        slip_prediction=args.slip_prediction,
     )
     start = time.perf_counter()
     rows = []
@@ -367,6 +383,9 @@ def main(argv: list[str] | None = None) -> None:
                                "actuator_matching": (not args.no_actuator_matching
                                                      if args.controller.startswith("policy")
                                                      else None),
+                               "slip_prediction": (args.slip_prediction
+                                                   if args.controller in ORACLE_REFERENCES
+                                                   else None),
                                "seed": args.seed, "speed_scale_kmh": args.speed_scale,
                                "stops": rows})  # fmt: skip
 

@@ -403,3 +403,55 @@ def test_an_unknown_oracle_reference_is_refused():
     message = r"torque_reference = 'pid'; allowed: \['integral', 'hold'\]"
     with pytest.raises(ValueError, match=message):
         OracleSlipController(make_env("dry"), torque_reference="pid")
+
+
+def _grippy_lagging_stop(controller: Callable[[gym.Env], Any]) -> dict[str, Any]:
+    """μ_n 1.5 from 30 km/h on a flat road with a 30 ms lag, 4 ms control, log mapping."""
+    env = gym.make(
+        qcar_gym.ENV_ID,
+        road="flat",
+        surface=1.5,
+        v0=30 / 3.6,
+        control_period=0.004,
+        action_mapping="log",
+        actuator_time_constant=0.03,
+    )
+    return run_episode(env, controller(env), seed=0)
+
+
+def test_the_slip_prediction_releases_in_time_under_a_long_lag():
+    """At μ_n 1.5 from 30 km/h with a 30 ms lag the hold oracle releases once λ has passed λ*,
+    too late for the slow actuator, and stops longer than the locked wheel (1.037 × its
+    distance measured); predicting the rising slip half a lag ahead it releases in time and
+    stops shorter (0.953)."""
+    locked = _grippy_lagging_stop(LockedWheel)["stopping_distance"]
+    ratios = {
+        p: _grippy_lagging_stop(lambda env, p=p: OracleSlipController(env, "hold", p))[
+            "stopping_distance"
+        ]
+        / locked
+        for p in (0.0, 0.5)
+    }
+    assert ratios[0.0] > 1.02
+    assert ratios[0.5] < 0.97
+
+
+def test_the_slip_prediction_needs_an_inverted_lag():
+    """Without an actuator (or with a rate-limited one, which is not inverted) there is no lag
+    to predict over: the same stop, bit for bit."""
+    for kwargs in ({}, {"actuator_time_constant": 0.03, "actuator_rate_limit": 2e4}):
+        distances = []
+        for p in (0.0, 0.5):
+            env = make_env("wet", control_period=0.004, **kwargs)
+            oracle = OracleSlipController(env, "hold", slip_prediction=p)
+            assert oracle.prediction_time == 0.0
+            distances.append(run_episode(env, oracle, seed=0)["stopping_distance"])
+        assert distances[0] == distances[1]
+    lagging = OracleSlipController(make_env("dry", actuator_time_constant=0.03), "hold", 0.5)
+    assert lagging.prediction_time == pytest.approx(0.015)
+
+
+@pytest.mark.parametrize("value", [-0.5, math.nan, math.inf, True, "half"])
+def test_a_bad_slip_prediction_is_refused(value):
+    with pytest.raises(ValueError, match=re.escape(f"slip_prediction = {value!r} must be")):
+        OracleSlipController(make_env("dry"), slip_prediction=value)

@@ -111,6 +111,18 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         ({"full_braking_margin": True}, "full_braking_margin = True must be a number ≥ 0"),
         ({"full_braking_margin": "wide"}, "full_braking_margin = 'wide' must be a number ≥ 0"),
         ({"full_braking_margin": math.nan}, "full_braking_margin = nan must be a number ≥ 0"),
+        (
+            {"teacher_slip_prediction": -0.5},
+            "teacher_slip_prediction = -0.5 must be a finite number ≥ 0",
+        ),
+        (
+            {"teacher_slip_prediction": math.inf},
+            "teacher_slip_prediction = inf must be a finite number ≥ 0",
+        ),
+        (
+            {"teacher_slip_prediction": False},
+            "teacher_slip_prediction = False must be a finite number ≥ 0",
+        ),
         ("yes", "must be a mapping"),
     ],
 )
@@ -127,6 +139,7 @@ def test_absent_or_true_settings():
     assert DistillationConfig().teacher_reference == "integral"
     assert DistillationConfig.from_entry({"teacher_reference": "hold"}).teacher_reference == "hold"
     assert DistillationConfig().full_braking_margin == 0.0
+    assert DistillationConfig().teacher_slip_prediction == 0.0
     entry = yaml.safe_load("{full_braking_margin: .inf}")  # as a hyperparameter file writes it
     assert DistillationConfig.from_entry(entry).full_braking_margin == math.inf
 
@@ -302,26 +315,40 @@ def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
     assert 1 <= changes <= len(first_dry) // 20  # new value at each new stop only
 
 
-@pytest.mark.parametrize("reference", ["integral", "hold"])
-def test_the_teacher_reference_reaches_the_teachers(monkeypatch, reference):
-    """``teacher_reference`` builds every env's oracle with that reference."""
+@pytest.mark.parametrize(
+    ("reference", "hold_above", "prediction"),
+    [("integral", None, 0.0), ("hold", None, 0.5), ("integral", 0.45, 0.25)],
+)
+def test_the_teacher_settings_reach_the_teachers(monkeypatch, reference, hold_above, prediction):
+    """``teacher_reference`` builds every env's oracle with that reference (and with
+    ``teacher_hold_above`` a hold oracle too), each with ``teacher_slip_prediction``."""
     import agents.distillation as distillation
 
     built = []
 
     class Recording(OracleSlipController):
-        def __init__(self, env, torque_reference="integral"):
-            super().__init__(env, torque_reference)
-            built.append(self.torque_reference)
+        def __init__(self, env, torque_reference="integral", slip_prediction=0.0):
+            super().__init__(env, torque_reference, slip_prediction)
+            built.append((self.torque_reference, self.prediction_time))
 
     monkeypatch.setattr(distillation, "OracleSlipController", Recording)
-    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
+    env_kwargs = {**ENV, "actuator_time_constant": 0.02}
+    venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **env_kwargs))
     model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
     config = DistillationConfig(
-        rounds=1, steps=400, envs=2, epochs=1, batch_size=128, teacher_reference=reference
+        rounds=1,
+        steps=400,
+        envs=2,
+        epochs=1,
+        batch_size=128,
+        teacher_reference=reference,
+        teacher_hold_above=hold_above,
+        teacher_slip_prediction=prediction,
     )
-    distill(model, ENV, config, normalizer=venv, seed=1, progress=False)
-    assert built == [reference, reference]
+    distill(model, env_kwargs, config, normalizer=venv, seed=1, progress=False)
+    time = pytest.approx(prediction * 0.02, rel=1e-12)
+    expected = [(reference, time)] * 2 + ([("hold", time)] * 2 if hold_above else [])
+    assert built == expected
 
 
 def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkeypatch):
