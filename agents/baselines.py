@@ -831,11 +831,13 @@ class OracleSlipController(BaseController):
     predicted p τ ahead while it rises, e = λ* − (λ + p τ max(λ̇, 0)), λ̇ = r_ref (Ω̇* − Ω̇)/v
     (from the same snapshot means as the hold torque): the actuator needs about τ to take a
     release into effect, so it releases when λ is due to pass λ*, not once it has; a falling
-    slip is not predicted (the rebuild waits for λ itself). At μ_n 1.5 from 10 and 30 km/h
-    with a 30 ms lag (4 ms control) the hold oracle then stops in 0.95-0.97 × the locked
-    wheel's distance instead of 1.03-1.05 (p = 0.5; ``benchmarks/bench_rule_based_abs.py
-    --controller oracle_hold --slip-prediction 0.5``), at a cost of 0.1-0.6 % on the other
-    surfaces (README); the default 0 is the oracle as evaluated everywhere else.
+    slip is not predicted (the rebuild waits for λ itself). λ̇ is an estimate as the hold
+    torque is (r_ref for the dynamic radius). For the PI the predicted error drives its
+    integrator too. At μ_n 1.5 from 10 and 30 km/h with a 30 ms lag (4 ms control) the hold
+    oracle then stops in 0.95-0.97 × the locked wheel's distance instead of 1.03-1.05 (p = 0.5;
+    ``benchmarks/bench_rule_based_abs.py --controller oracle_hold --slip-prediction 0.5``);
+    with that lag 0.1-0.6 % longer at μ_n ≤ 0.8, with a 10 ms lag 0.1-0.3 % longer everywhere
+    (README). The default 0 is the oracle as evaluated everywhere else.
 
     Args:
         env: the braking env (any observation mode).

@@ -3,7 +3,8 @@
 (behind its fail-safe, :class:`agents.policy.FailSafe`; ``--no-fail-safe`` for the bare policy;
 with its actuator matched, ``--no-actuator-matching`` without),
 ``oracle`` / ``oracle_hold`` the privileged slip oracle (PI / hold torque) at the policies' 4 ms
-control.
+control (``--slip-prediction P``: predicting a rising slip over P × the lag, see
+:class:`agents.OracleSlipController`).
 
 Every cell of a grid of surfaces μ_n, initial speeds, roads, sensor-noise levels and actuator
 lags (plus μ-jump stops) is braked twice from the same reset (same seed: same road and noise
@@ -340,8 +341,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--slip-prediction",
         type=float,
-        default=0.0,
-        help="the oracles' slip_prediction, a share of the lag (agents.OracleSlipController)",
+        default=None,
+        help="the oracles' slip_prediction, a share of the lag (agents.OracleSlipController; "
+        "default 0)",
     )
     parser.add_argument("--json", help="also write every stop to this JSON file")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
@@ -353,10 +355,11 @@ def main(argv: list[str] | None = None) -> None:
     ):
         if given and not args.controller.startswith("policy"):
             parser.error(f"{flag} is for a policy, not --controller {args.controller}")
-    if args.slip_prediction and args.controller not in ORACLE_REFERENCES:
+    if args.slip_prediction is not None and args.controller not in ORACLE_REFERENCES:
         parser.error(f"--slip-prediction is for an oracle, not --controller {args.controller}")
-    if not (math.isfinite(args.slip_prediction) and args.slip_prediction >= 0.0):
-        parser.error(f"--slip-prediction {args.slip_prediction!r} must be finite and ≥ 0")
+    prediction = 0.0 if args.slip_prediction is None else args.slip_prediction
+    if not (math.isfinite(prediction) and prediction >= 0.0):
+        parser.error(f"--slip-prediction {prediction!r} must be finite and ≥ 0")
     if not (math.isfinite(args.speed_scale) and 10.0 <= args.speed_scale <= 200.0):
         raise SystemExit(f"--speed-scale {args.speed_scale!r} must be in [10, 200] km/h")
     grid, jumps = (QUICK_GRID, QUICK_JUMPS) if args.quick else (FULL_GRID, JUMPS)
@@ -367,7 +370,7 @@ def main(argv: list[str] | None = None) -> None:
         args.model,
         fail_safe=not args.no_fail_safe,
         match_actuator=not args.no_actuator_matching,
-        slip_prediction=args.slip_prediction,
+        slip_prediction=prediction,
     )
     start = time.perf_counter()
     rows = []
@@ -376,14 +379,17 @@ def main(argv: list[str] | None = None) -> None:
             rows.append(run_cell(cell, args.seed, args.speed_scale, locked, make))
             bar.advance()
     print(f"{len(rows)} stops in {time.perf_counter() - start:.0f} s (seed {args.seed})")
-    print_tables(rows, args.plain, CONTROLLERS[args.controller])
+    label = CONTROLLERS[args.controller]
+    if prediction:
+        label += f", slip predicted over {prediction:g} × the lag"
+    print_tables(rows, args.plain, label)
     if args.json:
         write_json(args.json, {"controller": args.controller,
                                "fail_safe": not args.no_fail_safe,
                                "actuator_matching": (not args.no_actuator_matching
                                                      if args.controller.startswith("policy")
                                                      else None),
-                               "slip_prediction": (args.slip_prediction
+                               "slip_prediction": (prediction
                                                    if args.controller in ORACLE_REFERENCES
                                                    else None),
                                "seed": args.seed, "speed_scale_kmh": args.speed_scale,

@@ -436,6 +436,42 @@ def test_the_slip_prediction_releases_in_time_under_a_long_lag():
     assert ratios[0.5] < 0.97
 
 
+def test_only_a_rising_slip_is_predicted():
+    """Asked along the same stop (the stateless hold oracle, a 30 ms lag, μ_n 1.5 from 30 km/h),
+    the oracle with p = 0.5 commands what the one without does wherever the slip is not rising
+    (λ̇ ≤ 0, from the snapshot's means), and less wherever it rises."""
+    env = gym.make(
+        qcar_gym.ENV_ID,
+        road="flat",
+        surface=1.5,
+        v0=30 / 3.6,
+        control_period=0.004,
+        action_mapping="log",
+        actuator_time_constant=0.03,
+    )
+    plain = OracleSlipController(env, "hold")
+    predicting = OracleSlipController(env, "hold", slip_prediction=0.5)
+    obs, _ = env.reset(seed=0)
+    start, rising, falling = True, 0, 0
+    for _ in range(120):
+        car = env.unwrapped.snapshot()
+        action = plain.predict(obs, episode_start=start)[0]
+        predicted = predicting.predict(obs, episode_start=start)[0]
+        start = False
+        steady = (1.0 - car.slip) * car.longitudinal_acceleration / plain.wheel_radius
+        slip_rate = plain.wheel_radius * (steady - car.wheel_acceleration)
+        if car.time > 0.0 and slip_rate > 0.0:
+            rising += 1
+            assert predicted[0] <= action[0]
+        else:
+            falling += 1
+            assert predicted[0] == action[0]
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert rising > 10 and falling > 10
+
+
 def test_the_slip_prediction_needs_an_inverted_lag():
     """Without an actuator (or with a rate-limited one, which is not inverted) there is no lag
     to predict over: the same stop, bit for bit."""

@@ -123,6 +123,14 @@ def test_distillation_with_speed_estimates_on_the_sensors():
             {"teacher_slip_prediction": False},
             "teacher_slip_prediction = False must be a finite number ≥ 0",
         ),
+        (
+            {"teacher_slip_prediction": math.nan},
+            "teacher_slip_prediction = nan must be a finite number ≥ 0",
+        ),
+        (
+            {"teacher_slip_prediction": "half"},
+            "teacher_slip_prediction = 'half' must be a finite number ≥ 0",
+        ),
         ("yes", "must be a mapping"),
     ],
 )
@@ -140,6 +148,8 @@ def test_absent_or_true_settings():
     assert DistillationConfig.from_entry({"teacher_reference": "hold"}).teacher_reference == "hold"
     assert DistillationConfig().full_braking_margin == 0.0
     assert DistillationConfig().teacher_slip_prediction == 0.0
+    entry = yaml.safe_load("{teacher_slip_prediction: 1}")  # a YAML int
+    assert DistillationConfig.from_entry(entry).teacher_slip_prediction == 1
     entry = yaml.safe_load("{full_braking_margin: .inf}")  # as a hyperparameter file writes it
     assert DistillationConfig.from_entry(entry).full_braking_margin == math.inf
 
