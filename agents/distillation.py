@@ -93,6 +93,9 @@ class DistillationConfig:
     #: at μ_n 1.5). m is in action units; ``.inf``: any mean ≥ 1 meets it. A release label
     #: (−1) stays two-sided
     full_braking_margin: float = 0.0
+    #: with ``teacher_hold_above``, the ``full_braking_margin`` of the hold oracle's labels
+    #: only (the PI's keep ``full_braking_margin``); None: one margin for every label
+    hold_full_braking_margin: float | None = None
     #: the teachers' ``slip_prediction`` (:class:`agents.OracleSlipController`): the share of
     #: the actuator's lag τ over which they predict a rising slip, so that with a long lag they
     #: release before λ passes λ*, not after; 0 (the default): the oracle as evaluated
@@ -129,12 +132,13 @@ class DistillationConfig:
                 if value is not None and not (0.0 < float(value) <= 1.0):
                     raise ValueError(f"distill: gamma = {value!r} must lie in (0, 1]")
                 continue
-            if f.name in ("final_learning_rate", "teacher_hold_above") and value is None:
+            optional = ("final_learning_rate", "teacher_hold_above", "hold_full_braking_margin")
+            if f.name in optional and value is None:
                 continue
-            if f.name == "full_braking_margin":
+            if f.name in ("full_braking_margin", "hold_full_braking_margin"):
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                     raise ValueError(
-                        f"distill: full_braking_margin = {value!r} must be a number ≥ 0 (or .inf)"
+                        f"distill: {f.name} = {value!r} must be a number ≥ 0 (or .inf)"
                     )
                 continue
             if f.name == "teacher_slip_prediction":
@@ -159,6 +163,12 @@ class DistillationConfig:
             if bad:
                 kind = "a whole number ≥ 1" if whole else "a number > 0"
                 raise ValueError(f"distill: {f.name} = {value!r} must be {kind}")
+        if config.hold_full_braking_margin is not None and config.teacher_hold_above is None:
+            raise ValueError(
+                f"distill: hold_full_braking_margin = {config.hold_full_braking_margin!r} is the "
+                "margin of the hold oracle's labels in a teacher_hold_above split; with one "
+                "teacher, full_braking_margin is every label's"
+            )
         if config.teacher_hold_above is not None and config.teacher_reference != "integral":
             raise ValueError(
                 f"distill: teacher_hold_above = {config.teacher_hold_above!r} chooses the hold "
@@ -205,15 +215,20 @@ def _student_actions(policy: Any, obs: np.ndarray) -> np.ndarray:
     return np.clip(mean.cpu().numpy(), -1.0, 1.0)
 
 
-def _label_error(prediction: Any, label: Any, full_braking_margin: float = 0.0) -> Any:
+def _label_error(prediction: Any, label: Any, full_braking_margin: Any = 0.0) -> Any:
     """The fit's error of the actor's mean ``prediction`` on the teacher's ``label`` (torch
     tensors of one shape, actions in [-1, 1] units): prediction − label, but where the label
     is full braking (+1) with a ``full_braking_margin`` m > 0, zero for a prediction in
     [1, 1 + m] and counted from 1 + m above it (m = inf: any prediction ≥ 1 meets the label).
-    m ≤ 0 gives the plain difference; the config refuses a negative or NaN m."""
+    m ≤ 0 gives the plain difference; the config refuses a negative or NaN m. ``m`` is a number
+    or a tensor of one margin per sample (shaped as ``label``; 0 where a sample has none)."""
     import torch
 
     error = prediction - label
+    if torch.is_tensor(full_braking_margin):
+        upper = 1.0 + full_braking_margin
+        past = prediction - torch.minimum(torch.clamp(prediction, min=1.0), upper)
+        return torch.where(label >= 1.0, past, error)
     if full_braking_margin <= 0.0:
         return error
     past = prediction - torch.clamp(prediction, 1.0, 1.0 + full_braking_margin)
@@ -228,11 +243,11 @@ def _least_squares(
     config: DistillationConfig,
     seed: int,
     weights: np.ndarray | None = None,
-    full_braking_margin: float = 0.0,
+    full_braking_margin: float | np.ndarray = 0.0,
 ) -> float:
     """Fit ``predict(x) ≈ y`` in ``params`` by Adam on mini-batches; the last epoch's mean
     squared error (each sample's error times ``weights``, when given), the error by
-    ``_label_error`` with ``full_braking_margin``. With
+    ``_label_error`` with ``full_braking_margin`` (a number, or one per sample of ``x``). With
     ``config.final_learning_rate`` the rate falls from ``config.learning_rate`` to it along a
     cosine over the fit's mini-batches (reaching it at the last one; a fit of a single
     mini-batch runs at ``config.learning_rate``)."""
@@ -251,13 +266,17 @@ def _least_squares(
     device = params[0].device if params else None
     xs, ys = torch.as_tensor(x, device=device), torch.as_tensor(y, device=device)
     ws = None if weights is None else torch.as_tensor(weights, device=device)[:, None]
+    margins = None
+    if isinstance(full_braking_margin, np.ndarray):
+        margins = torch.as_tensor(full_braking_margin, device=device)[:, None]
     loss_sum = math.nan
     for _ in range(config.epochs):
         order = torch.as_tensor(rng.permutation(len(x)), device=device)
         loss_sum, batches = 0.0, 0
         for start in range(0, len(x), config.batch_size):
             index = order[start : start + config.batch_size]
-            squared = _label_error(predict(xs[index]), ys[index], full_braking_margin) ** 2
+            margin = full_braking_margin if margins is None else margins[index]
+            squared = _label_error(predict(xs[index]), ys[index], margin) ** 2
             loss = torch.mean(squared if ws is None else ws[index] * squared)
             optimizer.zero_grad()
             loss.backward()
@@ -277,9 +296,10 @@ def _fit(
     config: DistillationConfig,
     seed: int,
     weights: np.ndarray | None = None,
+    margins: np.ndarray | None = None,
 ) -> float:
     """(Weighted) least squares of the actor's mean action on the teacher's (with
-    ``config.full_braking_margin`` past full braking)."""
+    ``config.full_braking_margin`` past full braking, or ``margins``, one per sample)."""
 
     def mean_action(obs: Any) -> Any:
         features = policy.extract_features(obs, policy.pi_features_extractor)
@@ -290,7 +310,7 @@ def _fit(
         *policy.mlp_extractor.policy_net.parameters(),
         *policy.action_net.parameters(),
     ]
-    margin = config.full_braking_margin
+    margin = config.full_braking_margin if margins is None else margins
     return _least_squares(
         params, mean_action, x, y, config, seed, weights, full_braking_margin=margin
     )
@@ -403,6 +423,16 @@ def distill(
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     ws: list[np.ndarray] = []
+    ms: list[np.ndarray] = []  # per-step margins, with hold_full_braking_margin
+    split_margin = config.hold_full_braking_margin is not None
+
+    def margins_of(labellers: list[OracleSlipController]) -> np.ndarray:
+        """Each env's label margin this step: the hold oracle's or the PI's."""
+        hold = float(config.hold_full_braking_margin or 0.0)
+        pi = float(config.full_braking_margin)
+        rows = [hold if t is holders[i] else pi for i, t in enumerate(labellers)]
+        return np.array(rows, dtype=np.float32)
+
     records = []
     total = config.rounds * config.steps
     with reporting.progress(total, "distilling the oracle", disable=not progress) as bar:
@@ -420,6 +450,7 @@ def distill(
             for i in range(len(envs)):
                 stacks.start(i, normalised(raw[i]))
             round_x, round_y, round_w, errors = [], [], [], []
+            round_m: list[np.ndarray] = []
             episode_rewards: list[list[float]] = [[] for _ in envs]
             done_rewards: list[list[float]] = []
             done_x: list[np.ndarray] = []
@@ -437,6 +468,8 @@ def distill(
                 round_x.append(stacks.data.copy())
                 round_y.append(teacher.astype(np.float32))
                 round_w.append(weight.copy())
+                if split_margin:
+                    round_m.append(margins_of(labellers))
                 errors.append(np.mean((student - teacher) ** 2))
                 actions = teacher if teacher_drives else student
                 new_raw = np.empty_like(raw)
@@ -465,14 +498,19 @@ def distill(
             xs.append(np.concatenate(round_x))
             ys.append(np.concatenate(round_y))
             ws.append(np.concatenate(round_w))
+            if split_margin:
+                ms.append(np.concatenate(round_m))
             policy.set_training_mode(True)
             weights = None
             if config.weighting == "stops":
                 weights = np.concatenate(ws)
                 weights = weights / weights.mean()
-            loss = _fit(
-                policy, np.concatenate(xs), np.concatenate(ys), config, seed + round_, weights
-            )
+            x, y = np.concatenate(xs), np.concatenate(ys)
+            if split_margin:
+                margins = np.concatenate(ms)
+                loss = _fit(policy, x, y, config, seed + round_, weights, margins=margins)
+            else:
+                loss = _fit(policy, x, y, config, seed + round_, weights)
             if not teacher_drives and done_rewards:
                 returns = _discounted(done_rewards, gamma)
                 if normalizer is not None and normalizer.norm_reward:

@@ -124,6 +124,19 @@ def test_distillation_with_speed_estimates_on_the_sensors():
             "teacher_slip_prediction = False must be a finite number ≥ 0",
         ),
         (
+            {"hold_full_braking_margin": 1.0},
+            "hold_full_braking_margin = 1.0 is the margin of the hold oracle's labels in a "
+            "teacher_hold_above split",
+        ),
+        (
+            {"hold_full_braking_margin": -1.0, "teacher_hold_above": 0.45},
+            "hold_full_braking_margin = -1.0 must be a number ≥ 0",
+        ),
+        (
+            {"hold_full_braking_margin": True, "teacher_hold_above": 0.45},
+            "hold_full_braking_margin = True must be a number ≥ 0",
+        ),
+        (
             {"teacher_slip_prediction": math.nan},
             "teacher_slip_prediction = nan must be a finite number ≥ 0",
         ),
@@ -237,6 +250,19 @@ def test_label_error_past_full_braking():
     unbounded = [-0.1, 0.0, 0.0, 0.0, 0.1, -0.2, 0.2, 0.7]
     assert _label_error(prediction, label, math.inf).tolist() == pytest.approx(unbounded, abs=1e-6)
     assert torch.equal(_label_error(prediction, label), prediction - label)
+
+
+def test_label_error_with_a_margin_per_sample():
+    """One margin per sample (``hold_full_braking_margin``): each sample's error is the one
+    with its own margin; a margin of 0 is the plain difference."""
+    prediction = torch.tensor([1.2, 1.2, 1.2, 0.9, -1.2, 0.7])
+    label = torch.tensor([1.0, 1.0, 1.0, 1.0, -1.0, 0.5])
+    margins = torch.tensor([0.0, 0.05, 1.0, 1.0, 1.0, 1.0])
+    expected = [0.2, 0.15, 0.0, -0.1, -0.2, 0.2]
+    assert _label_error(prediction, label, margins).tolist() == pytest.approx(expected, abs=1e-6)
+    for i, margin in enumerate(margins.tolist()):
+        one = _label_error(prediction[i : i + 1], label[i : i + 1], margin)
+        assert float(one) == pytest.approx(expected[i], abs=1e-6)
 
 
 def test_a_full_braking_margin_lets_the_fit_past_a_saturated_label():
@@ -384,10 +410,11 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
             sign = 1.0 if self.torque_reference == "hold" else -1.0
             return np.array([sign * car.episode.mu_peak], dtype=np.float32)
 
-    captured = []
+    captured, captured_margins = [], []
 
-    def recording_fit(policy, x, y, config, seed, weights=None):
+    def recording_fit(policy, x, y, config, seed, weights=None, margins=None):
         captured.append(y)
+        captured_margins.append(margins)
         return 0.0
 
     wet = QuarterCarBrakeEnv(**{**ENV, "surface": "wet"})
@@ -398,11 +425,21 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
     venv = VecNormalize(qcar_gym.make_batched_vec_env(2, seed=0, **ENV))
     model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [32, 32]}, device="cpu", seed=0)
     config = DistillationConfig(
-        rounds=1, steps=4000, envs=4, epochs=1, batch_size=128, teacher_hold_above=threshold
+        rounds=1,
+        steps=4000,
+        envs=4,
+        epochs=1,
+        batch_size=128,
+        teacher_hold_above=threshold,
+        full_braking_margin=0.25,
+        hold_full_braking_margin=1.0,
     )
     groups = [{"surface": s} for s in ("wet", "dry", "snow", "random_wide")]
     distill(model, ENV, config, normalizer=venv, groups=groups, seed=1, progress=False)
     labels = captured[-1][:, 0].reshape(-1, 4)  # row: one step of the 4 envs
+    # hold_full_braking_margin: each step's margin is that of the oracle that labelled it
+    step_margins = captured_margins[-1].reshape(-1, 4)
+    np.testing.assert_array_equal(step_margins, np.where(labels > 0, 1.0, 0.25))
     assert np.all(labels[:, 0] == np.float32(threshold))  # wet: at the threshold, hold
     held = labels > 0
     np.testing.assert_array_equal(held, np.abs(labels) >= np.float32(threshold))
