@@ -166,8 +166,8 @@ class DistillationConfig:
         if config.hold_full_braking_margin is not None and config.teacher_hold_above is None:
             raise ValueError(
                 f"distill: hold_full_braking_margin = {config.hold_full_braking_margin!r} is the "
-                "margin of the hold oracle's labels in a teacher_hold_above split; with one "
-                "teacher, full_braking_margin is every label's"
+                "margin of the hold oracle's labels in a teacher_hold_above split; set "
+                "teacher_hold_above, or use full_braking_margin (every label's margin)"
             )
         if config.teacher_hold_above is not None and config.teacher_reference != "integral":
             raise ValueError(
@@ -220,8 +220,9 @@ def _label_error(prediction: Any, label: Any, full_braking_margin: Any = 0.0) ->
     tensors of one shape, actions in [-1, 1] units): prediction − label, but where the label
     is full braking (+1) with a ``full_braking_margin`` m > 0, zero for a prediction in
     [1, 1 + m] and counted from 1 + m above it (m = inf: any prediction ≥ 1 meets the label).
-    m ≤ 0 gives the plain difference; the config refuses a negative or NaN m. ``m`` is a number
-    or a tensor of one margin per sample (shaped as ``label``; 0 where a sample has none)."""
+    A number m ≤ 0 gives the plain difference; the config refuses a negative or NaN m. ``m`` may
+    also be a tensor of one margin ≥ 0 per sample (shaped as ``label``), an entry of 0 giving
+    that sample the plain difference."""
     import torch
 
     error = prediction - label
@@ -505,12 +506,16 @@ def distill(
             if config.weighting == "stops":
                 weights = np.concatenate(ws)
                 weights = weights / weights.mean()
-            x, y = np.concatenate(xs), np.concatenate(ys)
-            if split_margin:
-                margins = np.concatenate(ms)
-                loss = _fit(policy, x, y, config, seed + round_, weights, margins=margins)
-            else:
-                loss = _fit(policy, x, y, config, seed + round_, weights)
+            margins = np.concatenate(ms) if split_margin else None
+            loss = _fit(
+                policy,
+                np.concatenate(xs),
+                np.concatenate(ys),
+                config,
+                seed + round_,
+                weights,
+                margins=margins,
+            )
             if not teacher_drives and done_rewards:
                 returns = _discounted(done_rewards, gamma)
                 if normalizer is not None and normalizer.norm_reward:

@@ -452,7 +452,7 @@ def test_only_a_rising_slip_is_predicted():
     plain = OracleSlipController(env, "hold")
     predicting = OracleSlipController(env, "hold", slip_prediction=0.5)
     obs, _ = env.reset(seed=0)
-    start, rising, falling = True, 0, 0
+    start, rising, falling, released = True, 0, 0, 0
     for _ in range(120):
         car = env.unwrapped.snapshot()
         action = plain.predict(obs, episode_start=start)[0]
@@ -463,13 +463,14 @@ def test_only_a_rising_slip_is_predicted():
         if car.time > 0.0 and slip_rate > 0.0:
             rising += 1
             assert predicted[0] <= action[0]
+            released += predicted[0] < action[0]
         else:
             falling += 1
             assert predicted[0] == action[0]
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break
-    assert rising > 10 and falling > 10
+    assert rising > 10 and falling > 10 and released > 5
 
 
 def test_the_slip_prediction_needs_an_inverted_lag():

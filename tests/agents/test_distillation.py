@@ -126,7 +126,7 @@ def test_distillation_with_speed_estimates_on_the_sensors():
         (
             {"hold_full_braking_margin": 1.0},
             "hold_full_braking_margin = 1.0 is the margin of the hold oracle's labels in a "
-            "teacher_hold_above split",
+            "teacher_hold_above split; set teacher_hold_above",
         ),
         (
             {"hold_full_braking_margin": -1.0, "teacher_hold_above": 0.45},
@@ -263,6 +263,38 @@ def test_label_error_with_a_margin_per_sample():
     for i, margin in enumerate(margins.tolist()):
         one = _label_error(prediction[i : i + 1], label[i : i + 1], margin)
         assert float(one) == pytest.approx(expected[i], abs=1e-6)
+    unbounded = torch.full_like(margins, math.inf)
+    assert _label_error(prediction, label, unbounded).tolist() == pytest.approx(
+        [0.0, 0.0, 0.0, -0.1, -0.2, 0.2], abs=1e-6
+    )
+
+
+@pytest.mark.parametrize("margin", [0.0, 1.0, math.inf])
+def test_a_margin_per_sample_fits_as_the_same_margin_for_all(margin):
+    """Through the fit, one margin per sample, all equal, gives the fit of that margin as a
+    number, bit for bit (so the margins line up with the samples: (N, 1), not broadcast)."""
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, 3)).astype(np.float32)
+    y = np.where(rng.random((600, 1)) < 0.4, 1.0, rng.uniform(-1.0, 1.0, (600, 1)))
+    y = y.astype(np.float32)
+    config = DistillationConfig(epochs=2, batch_size=64)
+
+    def fit(full_braking_margin):
+        torch.manual_seed(0)
+        net = torch.nn.Linear(3, 1)
+        with torch.no_grad():
+            net.bias.fill_(1.2)  # means past full braking, where the margin acts
+        loss = _least_squares(
+            list(net.parameters()), net, x, y, config, 0, full_braking_margin=full_braking_margin
+        )
+        return loss, [p.detach().clone() for p in net.parameters()]
+
+    number = fit(margin)
+    per_sample = fit(np.full(len(x), margin, dtype=np.float32))
+    assert per_sample[0] == number[0]
+    assert all(torch.equal(a, b) for a, b in zip(per_sample[1], number[1], strict=True))
+    if margin != 0.0:
+        assert fit(0.0)[0] != number[0]  # the margin changes the fit
 
 
 def test_a_full_braking_margin_lets_the_fit_past_a_saturated_label():
@@ -328,7 +360,7 @@ def test_stop_weighting_weighs_each_stop_by_its_ideal_time(monkeypatch):
     captured = []
     fit = distillation._fit
 
-    def recording_fit(policy, x, y, config, seed, weights=None):
+    def recording_fit(policy, x, y, config, seed, weights=None, margins=None):
         captured.append((len(x), weights))
         return fit(policy, x, y, config, seed, weights)
 
@@ -434,17 +466,18 @@ def test_teacher_hold_above_labels_the_high_grip_stops_by_the_hold_oracle(monkey
         full_braking_margin=0.25,
         hold_full_braking_margin=1.0,
     )
-    groups = [{"surface": s} for s in ("wet", "dry", "snow", "random_wide")]
+    groups = [{"surface": s} for s in ("wet", "dry", "snow", "random")]
     distill(model, ENV, config, normalizer=venv, groups=groups, seed=1, progress=False)
     labels = captured[-1][:, 0].reshape(-1, 4)  # row: one step of the 4 envs
     # hold_full_braking_margin: each step's margin is that of the oracle that labelled it
     step_margins = captured_margins[-1].reshape(-1, 4)
     np.testing.assert_array_equal(step_margins, np.where(labels > 0, 1.0, 0.25))
+    assert (labels[:, 3] > 0).any() and (labels[:, 3] < 0).any()  # both oracles in one env
     assert np.all(labels[:, 0] == np.float32(threshold))  # wet: at the threshold, hold
     held = labels > 0
     np.testing.assert_array_equal(held, np.abs(labels) >= np.float32(threshold))
     assert held[:, 1].all() and not held[:, 2].any()  # dry: hold; snow: PI
-    assert len(np.unique(labels[:, 3])) > 1  # random_wide: each stop labelled by its own μ_peak
+    assert len(np.unique(labels[:, 3])) > 1  # random: each stop labelled by its own μ_peak
     # every oracle is reset once when built (4 envs) and once at the start of each stop it
     # labels, the stops after the first ones too
     assert begun["hold"] > 4 and begun["integral"] > 4
