@@ -405,9 +405,9 @@ def test_an_unknown_oracle_reference_is_refused():
         OracleSlipController(make_env("dry"), torque_reference="pid")
 
 
-def _grippy_lagging_stop(controller: Callable[[gym.Env], Any]) -> dict[str, Any]:
+def _grippy_lagging_env() -> gym.Env:
     """μ_n 1.5 from 30 km/h on a flat road with a 30 ms lag, 4 ms control, log mapping."""
-    env = gym.make(
+    return gym.make(
         qcar_gym.ENV_ID,
         road="flat",
         surface=1.5,
@@ -416,6 +416,11 @@ def _grippy_lagging_stop(controller: Callable[[gym.Env], Any]) -> dict[str, Any]
         action_mapping="log",
         actuator_time_constant=0.03,
     )
+
+
+def _grippy_lagging_stop(controller: Callable[[gym.Env], Any]) -> dict[str, Any]:
+    """The stop of :func:`_grippy_lagging_env` from reset seed 0."""
+    env = _grippy_lagging_env()
     return run_episode(env, controller(env), seed=0)
 
 
@@ -440,15 +445,7 @@ def test_only_a_rising_slip_is_predicted():
     """Asked along the same stop (the stateless hold oracle, a 30 ms lag, μ_n 1.5 from 30 km/h),
     the oracle with p = 0.5 commands what the one without does wherever the slip is not rising
     (λ̇ ≤ 0, from the snapshot's means), and less wherever it rises."""
-    env = gym.make(
-        qcar_gym.ENV_ID,
-        road="flat",
-        surface=1.5,
-        v0=30 / 3.6,
-        control_period=0.004,
-        action_mapping="log",
-        actuator_time_constant=0.03,
-    )
+    env = _grippy_lagging_env()
     plain = OracleSlipController(env, "hold")
     predicting = OracleSlipController(env, "hold", slip_prediction=0.5)
     obs, _ = env.reset(seed=0)
