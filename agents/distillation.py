@@ -356,6 +356,7 @@ def distill(
     frames: int = 1,
     groups: Sequence[Mapping[str, Any]] = ({},),
     speed_estimate: bool = False,
+    actuator_input: bool = False,
     seed: int = 0,
     progress: bool = True,
 ) -> list[dict[str, float]]:
@@ -368,6 +369,8 @@ def distill(
         speed_estimate: the student sees the speed estimates too (:mod:`agents.estimation`,
             designed for ``env_kwargs``' noise as in training); the oracle teacher reads the
             simulator's snapshot, whatever the student observes.
+        actuator_input: the student sees its env's actuator time constant too, after the
+            estimates (:mod:`agents.actuator_input`).
         config: rounds, steps and the fit's settings.
         normalizer: the training ``VecNormalize`` (or None): its observation statistics are
             updated with round 0's observations and used for every observation; its reward
@@ -381,6 +384,7 @@ def distill(
         fit), ``teacher_share`` (1 in round 0, then 0) and ``student_action_error`` (RMS
         difference between the student's and the teacher's actions in the states of the round).
     """
+    from agents.actuator_input import ActuatorInputObservation
     from agents.estimation import SpeedEstimateObservation
     from qcar_gym.envs import QuarterCarBrakeEnv
 
@@ -399,6 +403,8 @@ def distill(
     if speed_estimate:
         noise = float(env_kwargs.get("sensor_noise", 0.0))
         envs = [SpeedEstimateObservation(env, noise) for env in envs]
+    if actuator_input:
+        envs = [ActuatorInputObservation(env) for env in envs]
     width = envs[0].observation_space.shape[0]
     gamma = config.gamma if config.gamma is not None else float(getattr(model, "gamma", 0.99))
     policy = model.policy

@@ -7,6 +7,7 @@ unless ``trust=True``.
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import math
@@ -19,6 +20,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from agents.actuator_input import appended, scaled
 from agents.baselines import FULL_BRAKE, resolution_fail_safe_reason, start_fail_safe_reason
 from agents.estimation import SpeedEstimates
 from agents.serialization import ModelMismatchError, load_model, load_normalizer
@@ -53,7 +55,9 @@ class TrainedPolicy:
     follows SB3's convention. ``env_kwargs`` are the env arguments the policy was trained with
     (control period, observation kind, ...): build the evaluation env with them. A policy
     trained with ``speed_estimate`` computes the estimates from the observations it is given
-    (:mod:`agents.estimation`); its ``state`` is then an :class:`EstimatorState`.
+    (:mod:`agents.estimation`); its ``state`` is then an :class:`EstimatorState`. A policy
+    trained with ``actuator_input`` appends the actuator time constant it was told
+    (:attr:`told_time_constant`, :meth:`told`; :mod:`agents.actuator_input`).
     """
 
     def __init__(
@@ -65,6 +69,7 @@ class TrainedPolicy:
         config: dict,
         frame_stack: int = 1,
         speed_estimate: bool = False,
+        actuator_input: bool = False,
     ):
         from agents.experiment.randomization import Randomization
 
@@ -76,6 +81,11 @@ class TrainedPolicy:
         self.frame_stack = frame_stack
         #: Whether the policy reads the speed estimates (:mod:`agents.estimation`) too.
         self.speed_estimate = speed_estimate
+        #: Whether the policy reads the actuator's time constant (:mod:`agents.actuator_input`).
+        self.actuator_input = actuator_input
+        #: The actuator time constant τ_a [s] the policy is told (with ``actuator_input``): its
+        #: nominal one (:attr:`nominal_actuator_time_constant`) until :meth:`told`.
+        self.told_time_constant = float(env_kwargs.get("actuator_time_constant", 0.0))
         #: The training's car groups of sensor noise, lag and road (its hyperparams'
         #: ``randomize``; None: one configuration). ``ValueError`` for a malformed entry.
         self.randomization = Randomization.from_entry(
@@ -114,6 +124,13 @@ class TrainedPolicy:
         :attr:`trained_noise` times its wheel-speed channel's scale (its v0 range top)."""
         return self.trained_noise * self.layout.scale("wheel_speed")
 
+    def told(self, time_constant: float) -> TrainedPolicy:
+        """This policy (the same model and normaliser) told that the actuator's time constant
+        is ``time_constant`` [s]: a copy; the policy itself is unchanged."""
+        twin = copy.copy(self)
+        twin.told_time_constant = float(time_constant)
+        return twin
+
     def for_env(self, env: Any, fail_safe: bool = True, match_actuator: bool = True) -> Any:
         """A predictor of this policy for ``env``.
 
@@ -131,16 +148,20 @@ class TrainedPolicy:
            through the stops that a production ABS would not cycle or that lie outside the
            policy's training (its docstring).
 
-        Without any of them it is the policy itself. Pass the ``state`` the predictor returns
+        A policy with ``actuator_input`` is told the time constant of what reaches the brake:
+        the env's τ_a, or τ_n where a :class:`CommandLag` matches a faster actuator to it.
+        Without any of these it is the policy itself. Pass the ``state`` the predictor returns
         back to it, as SB3's convention has it: a None ``state`` starts a stop. ``ValueError``
         naming a channel the policy needs and ``env`` lacks."""
         base = getattr(env, "unwrapped", env)  # gym.make's wrappers do not forward these
         given = base.observation_layout
-        predictor: Any = self
-        if not self._is_training_layout(given):
-            predictor = ChannelAdapter(self, self.layout, given)
         nominal, actual = self.nominal_actuator_time_constant, float(base.actuator_time_constant)
-        if match_actuator and nominal > actual * (1.0 + 1e-9):  # not for a last-bit difference
+        matched = match_actuator and nominal > actual * (1.0 + 1e-9)  # not for a last bit
+        policy = self.told(nominal if matched else actual) if self.actuator_input else self
+        predictor: Any = policy
+        if not self._is_training_layout(given):
+            predictor = ChannelAdapter(policy, self.layout, given)
+        if matched:
             predictor = CommandLag(
                 predictor, nominal - actual, float(base.control_period), base.setup.action_mapping
             )
@@ -180,6 +201,8 @@ class TrainedPolicy:
         if self.speed_estimate:
             obs, estimator = self._with_estimates(obs, state, episode_start)
             state = estimator.stack
+        if self.actuator_input:
+            obs = appended(obs, scaled(self.told_time_constant))
         if self.normalizer is not None and self.normalizer.norm_obs:
             obs = self.normalizer.normalize_obs(obs).astype(np.float32)
         if self.frame_stack > 1:
@@ -605,10 +628,12 @@ class RunSettings:
     normalized: bool  # whether training wrapped the env in a VecNormalize
     frame_stack: int = 1  # observations stacked for the model (the Zoo's frame_stack)
     speed_estimate: bool = False  # the speed estimates appended (agents.estimation)
+    actuator_input: bool = False  # the actuator time constant appended (agents.actuator_input)
 
     @classmethod
     def from_config(cls, config: dict[str, Any], config_file: Path) -> RunSettings:
         """:class:`PolicyLoadError` naming ``config_file`` for an unknown algo or bad entry."""
+        from agents import actuator_input
         from agents.estimation import wants_estimates, widened_space
         from agents.experiment.randomization import Randomization
         from agents.training import (
@@ -630,6 +655,7 @@ class RunSettings:
             arguments = model_arguments(algo, hyperparams)
             normalized = normalize_arguments(hyperparams) is not None
             estimates = wants_estimates(hyperparams)
+            told = actuator_input.wants_actuator_input(hyperparams)
             Randomization.from_entry(hyperparams.get("randomize"))  # the noise the policy knows
         except (TypeError, ValueError, KeyError) as error:
             raise PolicyLoadError(f"run config {str(config_file)!r} is invalid: {error}") from None
@@ -637,6 +663,8 @@ class RunSettings:
         space = setup.observation_space()
         if estimates:
             space = widened_space(space)
+        if told:
+            space = actuator_input.widened_space(space)
         return cls(
             algo,
             ALGORITHMS[algo],
@@ -647,6 +675,7 @@ class RunSettings:
             normalized,
             frames,
             estimates,
+            told,
         )
 
 
@@ -705,6 +734,7 @@ def load_policy(path: str | Path | None = None, *, trust: bool = False) -> Train
         config,
         settings.frame_stack,
         settings.speed_estimate,
+        settings.actuator_input,
     )
 
 

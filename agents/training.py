@@ -40,9 +40,10 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 #: :func:`load_hyperparams`. ``distill``: the teacher-student warm start
 #: (:mod:`agents.distillation`); ``randomize``: groups of cars with other sensor noise, lag
 #: and road (:mod:`agents.experiment.randomization`); ``speed_estimate``: the reference-speed
-#: and slip estimates as extra inputs (:mod:`agents.estimation`).
+#: and slip estimates as extra inputs (:mod:`agents.estimation`); ``actuator_input``: the
+#: actuator's time constant as one more input (:mod:`agents.actuator_input`).
 PROJECT_SECTION = "qcar-gym"
-PROJECT_KEYS = ("distill", "randomize", "speed_estimate")
+PROJECT_KEYS = ("distill", "randomize", "speed_estimate", "actuator_input")
 
 RUN_KEYS = (
     "n_timesteps",

@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 import qcar_gym
+from agents.actuator_input import VecActuatorInput, car_time_constants, wants_actuator_input
 from agents.estimation import VecSpeedEstimate, wants_estimates
 from agents.experiment.config import RunConfig
 from agents.experiment.randomization import Randomization, randomized_batched_env
@@ -37,7 +38,8 @@ def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
     ``randomize`` entry one batched env per group of randomised arguments
     (:mod:`agents.experiment.randomization`). Validation: one
     env cycling through VALIDATION_SCENARIOS. With ``speed_estimate`` both get the speed
-    estimates appended (:mod:`agents.estimation`). A resumed normaliser (read as data,
+    estimates appended (:mod:`agents.estimation`), with ``actuator_input`` then each car's
+    actuator time constant (:mod:`agents.actuator_input`). A resumed normaliser (read as data,
     :func:`agents.serialization.load_normalizer`) continues its statistics; the validation
     normaliser is frozen (the EvalCallback syncs it with the training one). Raises
     ``ValueError`` for bad env arguments or a normaliser that does not fit.
@@ -52,9 +54,13 @@ def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
     validation: VecEnv = DummyVecEnv(
         [lambda: ScenarioCycle(QuarterCarBrakeEnv(**config.env_kwargs), VALIDATION_SCENARIOS)]
     )
+    taus = car_time_constants(cars, config.env_kwargs)  # before wrapping: per group
     if wants_estimates(config.hyperparams):  # both alike: SB3 syncs their wrappers in step
         cars = VecSpeedEstimate(cars, config.env_kwargs)
         validation = VecSpeedEstimate(validation, config.env_kwargs)
+    if wants_actuator_input(config.hyperparams):
+        cars = VecActuatorInput(cars, taus)
+        validation = VecActuatorInput(validation, car_time_constants(validation, config.env_kwargs))
     venv: VecEnv = VecMonitor(cars)
     eval_env = VecMonitor(validation)
     if config.normalize is not None:

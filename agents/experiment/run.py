@@ -15,6 +15,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecEnv
 
+from agents.actuator_input import wants_actuator_input
 from agents.distillation import DistillationConfig, distill
 from agents.estimation import wants_estimates
 from agents.experiment.builders import build_envs, build_model
@@ -194,6 +195,7 @@ class Experiment:
             frames=frame_stack(config.hyperparams),
             groups=randomization.groups() if randomization else ({},),
             speed_estimate=wants_estimates(config.hyperparams),
+            actuator_input=wants_actuator_input(config.hyperparams),
             seed=config.seed,
             progress=progress,
         )
