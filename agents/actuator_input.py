@@ -6,8 +6,9 @@ rule-based ABS and the slip oracle are given it at construction. A policy traine
 several lags (``randomize: {actuator_time_constant: [...]}``) that is not told τ_a must infer
 it from how the actuator's torque follows its commands, and early in a stop it cannot. A
 hyperparameter entry asks for it with ``actuator_input: true`` in its ``qcar-gym`` section
-(ignored by the RL Zoo); the policy then sees, after the env's own channels (and after the
-speed estimates, :mod:`agents.estimation`, when it has them), one more:
+(ignored by the RL Zoo), together with cars of two or more lags; the policy then sees, after
+the env's own channels (and after the speed estimates, :mod:`agents.estimation`, when it has
+them), one more:
 
 ===========================  =============================  =====  ===========================
 channel                      quantity                       unit   scaling
@@ -17,19 +18,21 @@ channel                      quantity                       unit   scaling
 ===========================  =============================  =====  ===========================
 
 :class:`ActuatorInputObservation` adds it to a Gymnasium env (the env's own τ_a),
-:class:`VecActuatorInput` to an SB3 ``VecEnv`` (one τ_a per car, :func:`car_time_constants`),
+:class:`VecActuatorInput` to an SB3 ``VecEnv`` (one τ_a per car, its group's),
 and :class:`agents.policy.TrainedPolicy` to the observations it is given, from the τ_a it was
 told (:meth:`agents.policy.TrainedPolicy.for_env` tells it the env's).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
+
+from agents.estimation import appended_space, project_flag
 
 #: The hyperparameter key (``qcar-gym`` section) that asks for the input.
 ENTRY_KEY = "actuator_input"
@@ -43,13 +46,21 @@ INPUT_HIGH = 2.0
 
 def wants_actuator_input(hyperparams: Mapping[str, Any]) -> bool:
     """Whether a hyperparameter entry asks for the actuator input; ``ValueError`` unless its
-    ``actuator_input`` is true, false, null or absent."""
-    value = hyperparams.get(ENTRY_KEY)
-    if value is None:
+    ``actuator_input`` is true, false, null or absent, and, if true, unless its ``randomize``
+    gives the cars two or more actuator time constants: with one the input is a constant,
+    whose spread the observation normaliser would divide by (about 0), so that any other τ_a
+    would reach the actor far outside anything it was trained on."""
+    if not project_flag(hyperparams, ENTRY_KEY):
         return False
-    if not isinstance(value, bool):
-        raise ValueError(f"{ENTRY_KEY} = {value!r} must be true or false")
-    return value
+    randomize = hyperparams.get("randomize")
+    lags = randomize.get(CHANNEL) if isinstance(randomize, Mapping) else None
+    if not isinstance(lags, (list, tuple)) or len(set(lags)) < 2:
+        raise ValueError(
+            f"{ENTRY_KEY}: true needs cars of two or more actuator lags (randomize: "
+            f"{{{CHANNEL}: [...]}}), not randomize = {randomize!r}: with one lag the input "
+            "is a constant the normaliser cannot scale"
+        )
+    return True
 
 
 def scaled(time_constant: float) -> float:
@@ -62,31 +73,14 @@ def scaled(time_constant: float) -> float:
 
 def widened_space(space: gym.spaces.Box) -> gym.spaces.Box:
     """``space`` with the actuator channel appended."""
-    low = np.concatenate([space.low, [0.0]]).astype(np.float32)
-    high = np.concatenate([space.high, [INPUT_HIGH]]).astype(np.float32)
-    return gym.spaces.Box(low, high, dtype=np.float32)
+    return appended_space(space, 0.0, INPUT_HIGH)
 
 
-def appended(obs: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+def appended(obs: np.ndarray, inputs: np.ndarray | float) -> np.ndarray:
     """Observations (..., width) with one input per row appended (..., width + 1), float32."""
     obs = np.asarray(obs, dtype=np.float32)
     column = np.broadcast_to(np.asarray(inputs, dtype=np.float32), obs.shape[:-1])[..., None]
     return np.concatenate([obs, column], axis=-1)
-
-
-def car_time_constants(venv: VecEnv, env_kwargs: Mapping[str, Any]) -> np.ndarray:
-    """τ_a [s] of each car of ``venv``: a :class:`~agents.experiment.randomization.
-    GroupedVecEnv`'s from its groups (``env_kwargs``' where a group does not set it), any
-    other's from ``env_kwargs``."""
-    from agents.experiment.randomization import GroupedVecEnv
-
-    default = float(env_kwargs.get("actuator_time_constant", 0.0))
-    if isinstance(venv, GroupedVecEnv):
-        taus: list[float] = []
-        for env, group in zip(venv.envs, venv.groups, strict=True):
-            taus += [float(group.get("actuator_time_constant", default))] * env.num_envs
-        return np.array(taus)
-    return np.full(venv.num_envs, default)
 
 
 class ActuatorInputObservation(gym.Wrapper):
@@ -108,15 +102,13 @@ class ActuatorInputObservation(gym.Wrapper):
 
 class VecActuatorInput(VecEnvWrapper):
     """An SB3 ``VecEnv`` whose observations (and ``terminal_observation``\\ s) have each car's
-    actuator time constant ``time_constants`` [s] appended."""
+    actuator time constant appended, read once from its cars (``get_attr``: a
+    :class:`~agents.experiment.randomization.GroupedVecEnv`'s cars their group's)."""
 
-    def __init__(self, venv: VecEnv, time_constants: Sequence[float]) -> None:
+    def __init__(self, venv: VecEnv) -> None:
         super().__init__(venv, observation_space=widened_space(venv.observation_space))
-        if len(time_constants) != venv.num_envs:
-            raise ValueError(
-                f"{len(time_constants)} actuator time constants for {venv.num_envs} cars"
-            )
-        self.inputs = np.array([scaled(t) for t in time_constants], dtype=np.float32)
+        taus = venv.get_attr("actuator_time_constant")
+        self.inputs = np.array([scaled(t) for t in taus], dtype=np.float32)
 
     def reset(self) -> np.ndarray:
         return appended(self.venv.reset(), self.inputs)

@@ -48,22 +48,33 @@ _SLIP_HIGH = float(ESTIMATE_HIGH[1])  # λ̂ ≥ 0 by construction
 ENTRY_KEY = "speed_estimate"
 
 
-def wants_estimates(hyperparams: Mapping[str, Any]) -> bool:
-    """Whether a hyperparameter entry asks for the speed estimates; ``ValueError`` unless its
-    ``speed_estimate`` is true, false, null or absent."""
-    value = hyperparams.get(ENTRY_KEY)
+def project_flag(hyperparams: Mapping[str, Any], key: str) -> bool:
+    """A yes/no key of a hyperparameter entry's ``qcar-gym`` section: ``ValueError`` unless it
+    is true, false, null or absent (null and absent: false)."""
+    value = hyperparams.get(key)
     if value is None:
         return False
     if not isinstance(value, bool):
-        raise ValueError(f"{ENTRY_KEY} = {value!r} must be true or false")
+        raise ValueError(f"{key} = {value!r} must be true or false")
     return value
+
+
+def wants_estimates(hyperparams: Mapping[str, Any]) -> bool:
+    """Whether a hyperparameter entry asks for the speed estimates; ``ValueError`` unless its
+    ``speed_estimate`` is true, false, null or absent."""
+    return project_flag(hyperparams, ENTRY_KEY)
+
+
+def appended_space(space: gym.spaces.Box, low: Any, high: Any) -> gym.spaces.Box:
+    """``space`` with channels of bounds ``low`` and ``high`` appended (float32)."""
+    low = np.concatenate([space.low, np.atleast_1d(low)]).astype(np.float32)
+    high = np.concatenate([space.high, np.atleast_1d(high)]).astype(np.float32)
+    return gym.spaces.Box(low, high, dtype=np.float32)
 
 
 def widened_space(space: gym.spaces.Box) -> gym.spaces.Box:
     """``space`` with the estimate channels appended."""
-    low = np.concatenate([space.low, ESTIMATE_LOW]).astype(np.float32)
-    high = np.concatenate([space.high, ESTIMATE_HIGH]).astype(np.float32)
-    return gym.spaces.Box(low, high, dtype=np.float32)
+    return appended_space(space, ESTIMATE_LOW, ESTIMATE_HIGH)
 
 
 class SpeedEstimates:

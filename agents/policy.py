@@ -83,9 +83,11 @@ class TrainedPolicy:
         self.speed_estimate = speed_estimate
         #: Whether the policy reads the actuator's time constant (:mod:`agents.actuator_input`).
         self.actuator_input = actuator_input
-        #: The actuator time constant τ_a [s] the policy is told (with ``actuator_input``): its
-        #: nominal one (:attr:`nominal_actuator_time_constant`) until :meth:`told`.
-        self.told_time_constant = float(env_kwargs.get("actuator_time_constant", 0.0))
+        #: The actuator time constant τ_a [s] the policy is told (with ``actuator_input``; else
+        #: None): its nominal one (:attr:`nominal_actuator_time_constant`) until :meth:`told`.
+        self.told_time_constant: float | None = (
+            self.nominal_actuator_time_constant if actuator_input else None
+        )
         #: The training's car groups of sensor noise, lag and road (its hyperparams'
         #: ``randomize``; None: one configuration). ``ValueError`` for a malformed entry.
         self.randomization = Randomization.from_entry(
@@ -126,7 +128,13 @@ class TrainedPolicy:
 
     def told(self, time_constant: float) -> TrainedPolicy:
         """This policy (the same model and normaliser) told that the actuator's time constant
-        is ``time_constant`` [s]: a copy; the policy itself is unchanged."""
+        is ``time_constant`` [s] (≥ 0, finite): a copy; the policy itself is unchanged.
+        ``ValueError`` for a bad value, or for a policy trained without ``actuator_input``."""
+        if not self.actuator_input:
+            raise ValueError(
+                f"{self!r} was trained without actuator_input: it reads no actuator time constant"
+            )
+        scaled(time_constant)  # ValueError for a bad one
         twin = copy.copy(self)
         twin.told_time_constant = float(time_constant)
         return twin
@@ -201,7 +209,7 @@ class TrainedPolicy:
         if self.speed_estimate:
             obs, estimator = self._with_estimates(obs, state, episode_start)
             state = estimator.stack
-        if self.actuator_input:
+        if self.told_time_constant is not None:
             obs = appended(obs, scaled(self.told_time_constant))
         if self.normalizer is not None and self.normalizer.norm_obs:
             obs = self.normalizer.normalize_obs(obs).astype(np.float32)
@@ -655,7 +663,7 @@ class RunSettings:
             arguments = model_arguments(algo, hyperparams)
             normalized = normalize_arguments(hyperparams) is not None
             estimates = wants_estimates(hyperparams)
-            told = actuator_input.wants_actuator_input(hyperparams)
+            actuator = actuator_input.wants_actuator_input(hyperparams)
             Randomization.from_entry(hyperparams.get("randomize"))  # the noise the policy knows
         except (TypeError, ValueError, KeyError) as error:
             raise PolicyLoadError(f"run config {str(config_file)!r} is invalid: {error}") from None
@@ -663,7 +671,7 @@ class RunSettings:
         space = setup.observation_space()
         if estimates:
             space = widened_space(space)
-        if told:
+        if actuator:
             space = actuator_input.widened_space(space)
         return cls(
             algo,
@@ -675,7 +683,7 @@ class RunSettings:
             normalized,
             frames,
             estimates,
-            told,
+            actuator,
         )
 
 

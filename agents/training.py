@@ -26,6 +26,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.utils import LinearSchedule
 
 import qcar_gym
+from agents.actuator_input import wants_actuator_input
 from agents.estimation import wants_estimates
 from agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZER_FILE, NORMALIZER_SUFFIX
 from agents.serialization import save_model, save_normalizer
@@ -223,6 +224,7 @@ def load_hyperparams(algo: str, path: str | os.PathLike | None = None) -> dict[s
         )
     try:
         wants_estimates(entry)
+        wants_actuator_input(entry)
     except ValueError as error:
         raise HyperparameterError(f"{file}: {error}") from None
     for key in ("normalize", "policy_kwargs", "env_kwargs", "distill", "randomize"):

@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 import qcar_gym
-from agents.actuator_input import VecActuatorInput, car_time_constants, wants_actuator_input
+from agents.actuator_input import VecActuatorInput, wants_actuator_input
 from agents.estimation import VecSpeedEstimate, wants_estimates
 from agents.experiment.config import RunConfig
 from agents.experiment.randomization import Randomization, randomized_batched_env
@@ -54,13 +54,11 @@ def build_envs(config: RunConfig) -> tuple[VecEnv, VecEnv]:
     validation: VecEnv = DummyVecEnv(
         [lambda: ScenarioCycle(QuarterCarBrakeEnv(**config.env_kwargs), VALIDATION_SCENARIOS)]
     )
-    taus = car_time_constants(cars, config.env_kwargs)  # before wrapping: per group
     if wants_estimates(config.hyperparams):  # both alike: SB3 syncs their wrappers in step
         cars = VecSpeedEstimate(cars, config.env_kwargs)
         validation = VecSpeedEstimate(validation, config.env_kwargs)
     if wants_actuator_input(config.hyperparams):
-        cars = VecActuatorInput(cars, taus)
-        validation = VecActuatorInput(validation, car_time_constants(validation, config.env_kwargs))
+        cars, validation = VecActuatorInput(cars), VecActuatorInput(validation)
     venv: VecEnv = VecMonitor(cars)
     eval_env = VecMonitor(validation)
     if config.normalize is not None:

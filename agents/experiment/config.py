@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import qcar_gym
+from agents.actuator_input import wants_actuator_input
 from agents.distillation import DistillationConfig
 from agents.estimation import wants_estimates
 from agents.experiment.checks import check_env_kwargs, check_options
@@ -107,6 +108,7 @@ class RunConfig:
             )
         DistillationConfig.from_entry(entry.get("distill"))  # ValueError before any file
         wants_estimates(entry)
+        wants_actuator_input(entry)
         randomization = check_randomized_entry(entry, n_envs, env_kwargs)  # before any file
         if randomization is not None:
             overrides = dict(env_overrides or {})

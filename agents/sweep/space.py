@@ -406,7 +406,7 @@ def write_entry(path: str | os.PathLike[str], entry: Mapping[str, Any], header: 
     from qcar_gym.files import atomic_write_bytes
 
     comments = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
-    # the project's own keys (distill, randomize, speed_estimate) in their section, which the
+    # the project's own keys (agents.training.PROJECT_KEYS) in their section, which the
     # Zoo ignores
     document: dict[str, Any] = {
         qcar_gym.ENV_ID: {k: v for k, v in entry.items() if k not in PROJECT_KEYS}
